@@ -1,0 +1,268 @@
+"""The ``distillhub`` command line: a thin layer over the Python API."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from distillhub.errors import DistillhubError, InvalidSpecError
+
+EPILOG = """examples:
+  distillhub eval cartpole-2d-k3 --dist lambda,xe,random-h
+  distillhub eval cartpole-2d-k3 --arch-grid L=0..5,h=32..256 --agents 20 --episodes 10
+  distillhub import distiller_sd_2dcp_b3.pt -o datasets/rl2sl-cartpole-2d-k3
+  distillhub table eval/table1.yaml
+  distillhub distill cartpole --dims 2 --k 3 --time-budget-s 1500 --out runs/cp2d
+  distillhub rl cartpole --dims 2
+
+Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from distillhub.distill.settings import PPMOSettings, PPOSettings, add_settings_arguments
+    from distillhub.evaluate.tables import FORMATS
+    from distillhub.learners.distributions import DISTRIBUTIONS
+
+    p = argparse.ArgumentParser(
+        prog="distillhub",
+        description="Distilled reinforcement-learning datasets: evaluate, distil, import and tabulate.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    from distillhub import __version__
+
+    p.add_argument("--version", action="version", version=f"distillhub {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def output_args(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--format", choices=FORMATS, default="table", help="output format (default: table)")
+        q.add_argument("--output", "-O", metavar="FILE", help="also write the output to FILE (format from --format)")
+        q.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    e = sub.add_parser(
+        "eval", help="train sampled learners one step on datasets and score them",
+        description="Sample learners from a distribution (or an architecture grid), train each one SGD step on "
+        "the dataset, run episodes with sampled actions, and report mean and std across learners, IQM and a 95%% "
+        "bootstrap CI of the mean. DATASET is a bundled name (cartpole-2d-k3), an artifact folder, or an "
+        "authors' .pt file.",
+        epilog=f"distributions: {', '.join(DISTRIBUTIONS)}, or a learner spec such as 'mlp(L=3,h=128,act=relu)'",
+    )
+    e.add_argument("datasets", nargs="+", metavar="DATASET")
+    g = e.add_mutually_exclusive_group()
+    g.add_argument("--dist", default="lambda", help="comma-separated learner distributions (default: lambda)")
+    g.add_argument("--arch-grid", metavar="GRID",
+                   help="architecture grid, e.g. L=0..5,h=32..256 (L counts by one, h doubles) or h=32,48,64")
+    e.add_argument("--act", default="tanh", help="activation of --arch-grid learners (tanh, relu, linear)")
+    e.add_argument("--paper-rows", action="store_true",
+                   help="--arch-grid rows as the paper's Table 5 labels them (row L has L+1 hidden layers)")
+    e.add_argument("--agents", type=_positive, default=100, help="learners per cell (default: 100)")
+    e.add_argument("--episodes", type=_positive, default=100, help="episodes per learner (default: 100)")
+    e.add_argument("--seed", type=int, default=0, help="seed of learner inits and episodes (default: 0)")
+    e.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
+    e.add_argument("--random-agent", action="store_true", help="add the uniform random agent as a row per dataset")
+    output_args(e)
+
+    t = sub.add_parser("table", help="run an experiment definition from eval/ and write its table",
+                       description="Run an experiment definition (eval/table1.yaml, eval/table5.yaml, "
+                       "eval/random_agent.yaml) and write its table next to it (eval/results/NAME.md and .csv) "
+                       "or to --output.")
+    t.add_argument("experiment", metavar="EXPERIMENT", help="path of the definition, e.g. eval/table1.yaml")
+    t.add_argument("--agents", type=_positive, help="override the definition's learners per cell")
+    t.add_argument("--episodes", type=_positive, help="override the definition's episodes per learner")
+    t.add_argument("--seed", type=int, help="override the definition's seed")
+    t.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
+    t.add_argument("--results-dir", metavar="DIR", help="where to write NAME.md/.csv/.json (default: eval/results)")
+    output_args(t)
+
+    i = sub.add_parser("import", help="convert an authors' published .pt file into a distillhub dataset folder",
+                       description="Convert a legacy N-D cart-pole file (torch.save dict of x, y, inner_lr) into an "
+                       "artifact folder (dataset.safetensors + README.md card with its provenance). The file is read "
+                       "with weights_only=True: nothing in it is executed.")
+    i.add_argument("path", metavar="PATH")
+    i.add_argument("-o", "--out", metavar="OUT", help="output folder (default: ./<name>)")
+    i.add_argument("--task", help="task, e.g. cartpole-3d (default: inferred from the tensor shapes)")
+    i.add_argument("--k", type=_positive, help="expected number of instances (checked against the file)")
+    i.add_argument("--name", help="dataset name in the card")
+    i.add_argument("--source-url", help="upstream URL to record (known published files are recognised by sha256)")
+
+    d = sub.add_parser("distill", help="distil a dataset with PPMO",
+                       description="Distil an N-D cart-pole dataset with PPMO (the paper's Algorithm 1). Writes "
+                       "OUT/checkpoint.pt (every few minutes; continue with --resume), OUT/curves.csv and .png, and the "
+                       "dataset artifact OUT/dataset with its card and 100x100 evaluation.")
+    d.add_argument("env", choices=["cartpole"], help="task family")
+    d.add_argument("--out", required=False, help="run folder (default: runs/cartpole-<N>d-k<k>)")
+    d.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    d.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_settings_arguments(d, PPMOSettings)
+
+    r = sub.add_parser("rl", help="train a PPO baseline directly on the environment",
+                       description="PPO on N-D cart-pole (CleanRL-style defaults) for comparison with distillation.")
+    r.add_argument("env", choices=["cartpole"], help="task family")
+    r.add_argument("--out", help="run folder (default: runs/ppo-cartpole-<N>d)")
+    r.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_settings_arguments(r, PPOSettings)
+
+    ls = sub.add_parser("list", help="list the datasets bundled with the package")
+    ls.add_argument("--json", action="store_true", help="print JSON")
+    return p
+
+
+def _emit(text: str, args: argparse.Namespace) -> None:
+    sys.stdout.write(text)
+    if getattr(args, "output", None):
+        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.output).write_text(text)
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from distillhub.evaluate.tables import brief, evaluate_arch_grid, evaluate_table, pivot, render
+    from distillhub.learners.distributions import get_distribution, parse_arch_grid
+    from distillhub.learners.spec import LearnerSpec
+    from distillhub.registry import load_dataset
+
+    progress = not args.no_progress
+    if args.arch_grid:
+        grid = parse_arch_grid(args.arch_grid)
+        base = LearnerSpec(act=args.act)
+        datasets = [load_dataset(d) for d in args.datasets]
+        frames = [evaluate_arch_grid(ds, grid, base=base, paper_rows=args.paper_rows, n_learners=args.agents,
+                                     n_episodes=args.episodes, seed=args.seed, device=args.device, progress=progress)
+                  for ds in datasets]
+        import pandas as pd
+
+        long = pd.concat(frames, ignore_index=True)
+        wide = None
+        if len(datasets) == 1:
+            wide = long.pivot(index="L", columns="h", values="mean").round(1)
+            wide.columns = [f"h={c}" for c in wide.columns]
+            wide.index = [f"L={i}" for i in wide.index]
+    else:
+        names = [n.strip() for n in args.dist.split(",") if n.strip()]
+        if not names:
+            raise InvalidSpecError("--dist is empty; name at least one distribution, e.g. --dist lambda")
+        dists = [get_distribution(n) for n in names]  # fail on a bad name before loading or running anything
+        datasets = [load_dataset(d) for d in args.datasets]
+        long = evaluate_table(datasets, dists, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
+                              device=args.device, random_agent=args.random_agent, progress=progress)
+        wide = None
+    if args.format == "table":
+        text = brief(long).to_string(index=False) + "\n"
+        if wide is not None:
+            text = wide.to_string() + "\n\n" + text
+        notes = sorted({n for n in long.get("note", []) if n})
+        text += "".join(f"note: {n}\n" for n in notes)
+    else:
+        text = render(long, wide if args.format in ("md", "latex") else None, args.format)
+    _emit(text, args)
+    return 0
+
+
+def cmd_table(args: argparse.Namespace) -> int:
+    from distillhub.evaluate.tables import load_experiment, render, run_experiment
+
+    exp = load_experiment(args.experiment)
+    long, wide = run_experiment(exp, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
+                                device=args.device, progress=not args.no_progress)
+    out_dir = Path(args.results_dir) if args.results_dir else exp.path.parent / "results"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    header = f"# {exp.title}\n\n" + "".join(f"- {n}\n" for n in exp.notes)
+    n = int(long["n_learners"].iloc[0]); m = int(long["n_episodes"].iloc[0]); seed = int(long["seed"].iloc[0])
+    header += f"- {n} learners x {m} episodes per cell, seed {seed}, {long['seconds'].sum():.1f} s of evaluation\n\n"
+    (out_dir / f"{exp.name}.md").write_text(header + render(long, wide, "md") + "\n")
+    (out_dir / f"{exp.name}.csv").write_text(render(long, wide, "csv"))
+    (out_dir / f"{exp.name}.json").write_text(render(long, wide, "json"))
+    _emit((exp.title + "\n" if args.format == "table" else "") + render(long, wide, args.format), args)
+    print(f"wrote {out_dir / exp.name}.md, .csv and .json", file=sys.stderr)
+    return 0
+
+
+def cmd_import(args: argparse.Namespace) -> int:
+    from distillhub.registry.legacy import import_legacy
+
+    ds = import_legacy(args.path, task=args.task, k=args.k, name=args.name, source_url=args.source_url)
+    out = Path(args.out) if args.out else Path(ds.name.replace("/", "-"))
+    ds.save(out)
+    print(f"imported {args.path} -> {out} ({ds.name}: {ds.task.name}, k = {ds.k}, inner lr {float(ds.inner_lr):.4g})")
+    return 0
+
+
+def cmd_distill(args: argparse.Namespace) -> int:
+    from distillhub.distill.ppmo import PPMORun
+    from distillhub.distill.settings import PPMOSettings, settings_from_args
+
+    settings = settings_from_args(PPMOSettings, args)
+    run = PPMORun(settings, args.out or "runs/placeholder")
+    if not args.out:
+        run.out = Path("runs") / run.name
+    ds = run.run(resume=args.resume, progress=not args.no_progress)
+    r = ds.card.meta["results"][-1]
+    print(f"{ds.name}: {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± {r['std']:.1f} "
+          f"(meta-epoch {ds.card.meta['provenance']['selected_meta_epoch']} of {run.epoch}); dataset in {run.out / 'dataset'}")
+    return 0
+
+
+def cmd_rl(args: argparse.Namespace) -> int:
+    from distillhub.distill.ppo import PPORun
+    from distillhub.distill.settings import PPOSettings, settings_from_args
+
+    settings = settings_from_args(PPOSettings, args)
+    run = PPORun(settings, args.out or Path("runs") / f"ppo-cartpole-{settings.dims}d")
+    res = run.run(resume=args.resume, progress=not args.no_progress)
+    print(f"PPO cartpole-{settings.dims}d after {run.epoch} epochs: {res['mean']:.1f} ± {res['std']:.1f} "
+          f"({res['n_learners']} x {res['n_episodes']} episodes, sampled actions); run folder {run.out}")
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    import json
+
+    from distillhub.registry import bundled_names, load_dataset
+
+    rows = []
+    for name in bundled_names():
+        ds = load_dataset(name)
+        res = next((r for r in ds.card.meta.get("results", []) if r["distribution"] == "lambda"), None)
+        rows.append({"name": f"distillhub/{name}", "task": ds.task.name, "k": ds.k,
+                     "lambda": f"{res['mean']:.1f} ± {res['std']:.1f}" if res else ""})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        import pandas as pd
+
+        print(pd.DataFrame(rows).to_string(index=False) if rows else "no bundled datasets")
+    return 0
+
+
+COMMANDS = {"eval": cmd_eval, "table": cmd_table, "import": cmd_import, "distill": cmd_distill, "rl": cmd_rl,
+            "list": cmd_list}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except DistillhubError as exc:
+        if os.environ.get("DISTILLHUB_DEBUG"):
+            raise
+        print(f"distillhub {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"distillhub {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,267 @@
+"""The dataset artifact (SPEC section 7): tensors + card in a folder; load, save, validate, train.
+
+A dataset folder holds ``dataset.safetensors`` (``x``, ``y``, ``inner_lr`` and optional extras)
+and ``README.md`` (the card). Loading never executes code.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from distillhub.card import CARD_FORMAT, CITATION, Card, parse_card, render_card, results_markdown
+from distillhub.envs.tasks import Task, task_from_dict
+from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
+from distillhub.learners.spec import LearnerSpec
+from distillhub.learners.stack import LearnerBatch
+
+__all__ = ["Dataset", "TENSORS_FILE", "CARD_FILE", "sha256_file"]
+
+TENSORS_FILE = "dataset.safetensors"
+CARD_FILE = "README.md"
+_REQUIRED = ("x", "y", "inner_lr")
+_OPTIONAL = ("y_logstd", "obs_mean", "obs_var")
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@dataclass
+class Dataset:
+    """A distilled dataset ``{x, y}`` with its learned ``inner_lr``, its task and its card."""
+
+    x: torch.Tensor
+    y: torch.Tensor
+    inner_lr: torch.Tensor
+    task: Task
+    card: Card
+    extras: dict[str, torch.Tensor] = field(default_factory=dict)
+    path: Path | None = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_tensors(
+        cls,
+        x: torch.Tensor,
+        y: torch.Tensor,
+        inner_lr: torch.Tensor | float,
+        task: Task,
+        *,
+        name: str,
+        provenance: dict[str, Any],
+        distribution: str = "lambda",
+        learner_spec: str | None = None,
+        version: str = "1.0.0",
+        license: str = "mit",
+        description: str = "",
+        tags: list[str] | None = None,
+    ) -> Dataset:
+        x = x.detach().to("cpu", torch.float32).contiguous()
+        y = y.detach().to("cpu", torch.float32).contiguous()
+        lr = torch.as_tensor(inner_lr).detach().to("cpu", torch.float32).reshape(())
+        meta: dict[str, Any] = {
+            "card_format": CARD_FORMAT,
+            "name": name,
+            "version": version,
+            "license": license,
+            "citation": CITATION,
+            "description": description,
+            "tags": list(tags or [task.name]),
+            "task": task.to_dict(),
+            "k": int(x.shape[0]),
+            "k_min": task.k_min,
+            "learner": {"distribution": distribution, "spec": learner_spec or str(LearnerSpec())},
+            "encoder": {"level": 0, "architecture": None},
+            "inner_optimizer": {"name": "sgd", "steps": 1, "loss": "mse", "momentum": 0.0, "lr": float(lr)},
+            "provenance": provenance,
+            "results": [],
+        }
+        ds = cls(x, y, lr, task, Card(meta))
+        ds.validate()
+        return ds
+
+    # ------------------------------------------------------------------ validation
+    @property
+    def k(self) -> int:
+        return int(self.x.shape[0])
+
+    @property
+    def name(self) -> str:
+        return self.card.meta["name"]
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        return {"x": self.x, "y": self.y, "inner_lr": self.inner_lr, **self.extras}
+
+    def validate(self) -> None:
+        """Check the tensors against the task and the card; the error names the field."""
+        where = f"dataset `{self.card.meta.get('name', '?')}`"
+        for key, t in self.tensors().items():
+            if t.dtype != torch.float32:
+                raise InvalidDatasetError(f"{where}: tensor `{key}` must be float32, got {t.dtype}", field=key)
+            if not torch.isfinite(t).all():
+                bad = "NaN" if torch.isnan(t).any() else "Inf"
+                raise InvalidDatasetError(f"{where}: tensor `{key}` contains {bad} values", field=key)
+        task = self.task
+        if self.x.dim() < 1 or tuple(self.x.shape[1:]) != task.obs_shape:
+            raise InvalidDatasetError(
+                f"{where}: `x` has shape {list(self.x.shape)} but {task.name} needs [k, {', '.join(map(str, task.obs_shape))}]",
+                field="x",
+            )
+        if self.y.shape != (self.k, task.n_actions):
+            raise InvalidDatasetError(
+                f"{where}: `y` has shape {list(self.y.shape)} but {task.name} needs [{self.k}, {task.n_actions}] "
+                f"(k = {self.k} instances x {task.n_actions} actions)",
+                field="y",
+            )
+        if self.inner_lr.dim() != 0:
+            raise InvalidDatasetError(f"{where}: `inner_lr` must be a scalar, got shape {list(self.inner_lr.shape)}", field="inner_lr")
+        if self.card.meta.get("k") != self.k:
+            raise InvalidDatasetError(f"{where}: card says k = {self.card.meta.get('k')} but `x` holds {self.k} instances", field="k")
+        card_lr = self.card.meta["inner_optimizer"]["lr"]
+        if abs(float(card_lr) - float(self.inner_lr)) > 1e-6 * max(1.0, abs(float(self.inner_lr))):
+            raise InvalidDatasetError(
+                f"{where}: card says inner_optimizer.lr = {card_lr} but tensor `inner_lr` is {float(self.inner_lr)}",
+                field="inner_optimizer.lr",
+            )
+
+    # ------------------------------------------------------------------ io
+    @classmethod
+    def load(cls, path: str | os.PathLike, *, verify: bool = True) -> Dataset:
+        """Load an artifact folder, check its sha256 against the card, and validate it."""
+        folder = Path(path)
+        tensors_path, card_path = folder / TENSORS_FILE, folder / CARD_FILE
+        if not folder.is_dir():
+            raise DatasetNotFoundError(f"no dataset folder at {folder}", name=str(folder))
+        for p in (tensors_path, card_path):
+            if not p.is_file():
+                raise InvalidDatasetError(f"{folder} is not a dataset folder: {p.name} is missing", field=p.name)
+        try:
+            card = parse_card(card_path.read_text(encoding="utf-8"), source=str(card_path))
+        except UnicodeDecodeError:
+            raise InvalidDatasetError(f"{card_path}: not a UTF-8 text file", field=CARD_FILE) from None
+        if verify and "sha256" in card.meta:
+            actual = sha256_file(tensors_path)
+            if actual != card.meta["sha256"]:
+                raise InvalidDatasetError(
+                    f"{tensors_path}: sha256 {actual} does not match the card's {card.meta['sha256']} (file corrupt or modified)",
+                    field="sha256",
+                )
+        try:
+            tensors = load_file(str(tensors_path))
+        except (SafetensorError, OSError, ValueError) as exc:
+            raise InvalidDatasetError(f"{tensors_path}: not a readable safetensors file ({exc})", field=TENSORS_FILE) from None
+        for key in _REQUIRED:
+            if key not in tensors:
+                raise InvalidDatasetError(f"{tensors_path}: tensor `{key}` is missing", field=key)
+        extras = {k: v for k, v in tensors.items() if k not in _REQUIRED}
+        unknown = [k for k in extras if k not in _OPTIONAL and not k.startswith("encoder.")]
+        if unknown:
+            raise InvalidDatasetError(f"{tensors_path}: unknown tensor(s) {', '.join(unknown)}", field=unknown[0])
+        task = task_from_dict(card.meta["task"])
+        ds = cls(tensors["x"], tensors["y"], tensors["inner_lr"], task, card, extras, folder)
+        ds.validate()
+        return ds
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the folder atomically: both files land together or not at all."""
+        self.validate()
+        folder = Path(path)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+        try:
+            save_file({k: v.contiguous() for k, v in self.tensors().items()}, str(tmp / TENSORS_FILE), metadata={"format": "pt"})
+            self.card.meta["sha256"] = sha256_file(tmp / TENSORS_FILE)
+            self.card.body = self.card.body or default_body(self)
+            (tmp / CARD_FILE).write_text(render_card(self.card), encoding="utf-8")
+            folder.mkdir(exist_ok=True)
+            for name in (TENSORS_FILE, CARD_FILE):
+                os.replace(tmp / name, folder / name)
+        finally:
+            for p in tmp.glob("*"):
+                p.unlink()
+            tmp.rmdir()
+        self.path = folder
+        return folder
+
+    # ------------------------------------------------------------------ training
+    def train(self, learners: LearnerBatch) -> LearnerBatch:
+        """Every learner of the batch after one SGD step on this dataset (SPEC section 4)."""
+        dev = learners.stacks[0].params[0].device
+        return learners.trained(self.x.to(dev), self.y.to(dev), self.inner_lr.to(dev))
+
+    def train_module(self, module: torch.nn.Module, *, inplace: bool = False) -> torch.nn.Module:
+        """Train any ``torch.nn.Module`` mapping ``[k, *obs]`` to ``[k, n_actions]`` one step.
+
+        Returns the trained module (a copy unless ``inplace``). Uses ``torch.func`` on the
+        module's parameters, so buffers and the module's own code are respected.
+        """
+        target = module if inplace else copy.deepcopy(module)
+        params = {n: p.detach() for n, p in target.named_parameters()}
+        buffers = {n: b for n, b in target.named_buffers()}
+        dev = next(iter(params.values())).device if params else torch.device("cpu")
+        x, y, lr = self.x.to(dev), self.y.to(dev), float(self.inner_lr)
+
+        def loss(p: dict[str, torch.Tensor]) -> torch.Tensor:
+            out = torch.func.functional_call(target, (p, buffers), (x,))
+            if out.shape != y.shape:
+                raise InvalidDatasetError(
+                    f"the module maps x {list(x.shape)} to {list(out.shape)}, but the labels are {list(y.shape)}",
+                    field="y",
+                )
+            return (out - y).pow(2).mean()
+
+        grads = torch.func.grad(loss)(params)
+        with torch.no_grad():
+            for n, p in target.named_parameters():
+                p.sub_(lr * grads[n])
+        return target
+
+    def add_result(self, row: dict[str, Any]) -> None:
+        keep = ("distribution", "n_learners", "n_episodes", "seed", "mean", "std", "iqm", "ci_low", "ci_high", "seconds")
+        self.card.meta.setdefault("results", []).append({k: _plain(row[k]) for k in keep if k in row})
+        self.card.body = default_body(self)
+
+
+def _plain(v: Any) -> Any:
+    if hasattr(v, "item"):
+        v = v.item()
+    return round(v, 4) if isinstance(v, float) else v
+
+
+def default_body(ds: Dataset) -> str:
+    m = ds.card.meta
+    prov = m["provenance"]
+    if prov.get("kind") == "converted":
+        origin = f"Converted from `{prov.get('source_url') or prov.get('source_path')}` (sha256 `{prov.get('source_sha256')}`)."
+    else:
+        origin = f"Distilled with {prov.get('algorithm', 'PPMO').upper()} by distillhub {prov.get('code_version', '')}."
+    return (
+        f"# {m['name']}\n\n"
+        f"A distilled dataset of k = {m['k']} instances for `{m['task']['env_id']}` "
+        f"{m['task'].get('env_kwargs') or ''}: a fresh learner ({m['learner'].get('spec')}) trained "
+        f"one SGD step with lr {m['inner_optimizer']['lr']:.4g} on it learns the task. {origin}\n\n"
+        f"{m.get('description') or ''}\n\n"
+        "## Evaluation results\n\n"
+        "Mean and std across learners of each learner's mean return over its episodes (actions sampled).\n\n"
+        f"{results_markdown(m.get('results') or [])}\n"
+        "## Use\n\n"
+        "```bash\n"
+        f"distillhub eval {m['name']} --dist lambda\n"
+        "```\n\n"
+        "## Citation\n\n"
+        f"```bibtex\n{m['citation']}\n```\n"
+    )

@@ -1,0 +1,151 @@
+"""What PPMO and the PPO baseline share: the critic, rollouts, GAE, the clipped policy loss."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from distillhub.evaluate.rollout import sample_actions
+
+__all__ = ["make_critic", "Rollout", "collect_rollout", "gae", "ppo_policy_loss", "EpisodeTracker"]
+
+
+def make_critic(obs_dim: int, generator: torch.Generator, *, h: int = 64, L: int = 2) -> nn.Sequential:
+    """The alpha_c-shaped value network: tanh MLP, orthogonal init, output gain 1.0."""
+    widths = [obs_dim] + [h] * L + [1]
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(widths[:-1], widths[1:])):
+        lin = nn.Linear(a, b)
+        last = i == len(widths) - 2
+        with torch.no_grad():
+            nn.init.orthogonal_(lin.weight, gain=1.0 if last else math.sqrt(2), generator=generator)
+            lin.bias.zero_()
+        layers.append(lin)
+        if not last:
+            layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+class EpisodeTracker:
+    """Running returns of the rollout environments and the last ``window`` finished episodes."""
+
+    def __init__(self, n_envs: int, window: int = 20) -> None:
+        self.running = torch.zeros(n_envs)
+        self.finished: deque[float] = deque(maxlen=window)
+        self.total = 0
+
+    def update(self, reward: torch.Tensor, done: torch.Tensor) -> None:
+        self.running += reward
+        for r in self.running[done].tolist():
+            self.finished.append(r)
+            self.total += 1
+        self.running[done] = 0.0
+
+    @property
+    def mean(self) -> float:
+        return sum(self.finished) / len(self.finished) if self.finished else float("nan")
+
+    def state(self) -> dict:
+        return {"running": self.running.clone(), "finished": list(self.finished), "total": self.total}
+
+    def load(self, state: dict) -> None:
+        self.running = state["running"].clone()
+        self.finished = deque(state["finished"], maxlen=self.finished.maxlen)
+        self.total = state["total"]
+
+
+@dataclass
+class Rollout:
+    obs: torch.Tensor  # [T, E, obs]
+    actions: torch.Tensor  # [T, E]
+    logprobs: torch.Tensor  # [T, E]
+    advantages: torch.Tensor  # [T, E]
+    returns: torch.Tensor  # [T, E]
+
+    def flat(self) -> Rollout:
+        t, e = self.actions.shape
+        return Rollout(self.obs.reshape(t * e, -1), self.actions.reshape(-1), self.logprobs.reshape(-1),
+                       self.advantages.reshape(-1), self.returns.reshape(-1))
+
+
+@torch.no_grad()
+def collect_rollout(
+    policy: Callable[[torch.Tensor], torch.Tensor],
+    critic: nn.Module,
+    env,
+    obs: torch.Tensor,
+    n_steps: int,
+    generator: torch.Generator,
+    tracker: EpisodeTracker,
+    *,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[Rollout, torch.Tensor]:
+    """Run ``n_steps`` in the auto-resetting batched ``env`` from ``obs``; return the rollout
+    (with GAE advantages) and the observation to continue from.
+
+    A truncated episode (return cap reached) bootstraps from the critic's value of its final
+    observation; a terminated one does not.
+    """
+    e = obs.shape[0]
+    obs_buf = torch.empty(n_steps, e, obs.shape[-1])
+    act_buf = torch.empty(n_steps, e, dtype=torch.long)
+    logp_buf = torch.empty(n_steps, e)
+    rew_buf = torch.empty(n_steps, e)
+    done_buf = torch.empty(n_steps, e)
+    val_buf = torch.empty(n_steps, e)
+    boot_buf = torch.zeros(n_steps, e)
+    for t in range(n_steps):
+        logits = policy(obs)
+        action = sample_actions(logits, generator)
+        logp = torch.log_softmax(logits, -1).gather(-1, action[:, None]).squeeze(-1)
+        obs_buf[t], act_buf[t], logp_buf[t] = obs, action, logp
+        val_buf[t] = critic(obs).squeeze(-1)
+        next_obs, reward, terminated, truncated = env.step(action)
+        done = terminated | truncated
+        if truncated.any():
+            boot_buf[t] = torch.where(truncated, critic(next_obs).squeeze(-1), 0.0)
+        rew_buf[t], done_buf[t] = reward, done.float()
+        tracker.update(reward, done)
+        obs = env.reset_done(done, generator)
+    next_value = critic(obs).squeeze(-1)
+    adv, ret = gae(rew_buf, val_buf, done_buf, boot_buf, next_value, gamma=gamma, gae_lambda=gae_lambda)
+    return Rollout(obs_buf, act_buf, logp_buf, adv, ret), obs
+
+
+def gae(rewards, values, dones, bootstrap, next_value, *, gamma: float, gae_lambda: float):
+    """Generalised advantage estimation; ``dones[t]`` is whether the step *from* t ended the episode."""
+    n_steps = rewards.shape[0]
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(next_value)
+    for t in reversed(range(n_steps)):
+        nonterminal = 1.0 - dones[t]
+        nv = next_value if t == n_steps - 1 else values[t + 1]
+        delta = rewards[t] + gamma * (nv * nonterminal + bootstrap[t]) - values[t]
+        last = delta + gamma * gae_lambda * nonterminal * last
+        adv[t] = last
+    return adv, adv + values
+
+
+def ppo_policy_loss(logits: torch.Tensor, actions, old_logp, advantages, *, clip: float, ent_coef: float):
+    """PPO's clipped surrogate with a probability ratio from log-softmax, minus an entropy bonus.
+
+    Returns ``(loss, stats)``; advantages are normalised within the minibatch.
+    """
+    logp_all = torch.log_softmax(logits, -1)
+    logp = logp_all.gather(-1, actions[:, None]).squeeze(-1)
+    entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
+    adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    log_ratio = logp - old_logp
+    ratio = log_ratio.exp()
+    pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip)).mean()
+    with torch.no_grad():
+        approx_kl = ((ratio - 1) - log_ratio).mean()
+        clipfrac = ((ratio - 1).abs() > clip).float().mean()
+    loss = pg - ent_coef * entropy
+    return loss, {"pg_loss": pg.detach(), "entropy": entropy.detach(), "approx_kl": approx_kl, "clipfrac": clipfrac}

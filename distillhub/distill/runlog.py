@@ -1,0 +1,111 @@
+"""Run bookkeeping shared by PPMO and PPO: checkpoints, curves (CSV + PNG), progress, provenance."""
+
+from __future__ import annotations
+
+import csv
+import os
+import platform
+import signal
+import subprocess
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from distillhub.errors import DistillhubError
+
+__all__ = ["save_checkpoint", "load_checkpoint", "write_curves", "plot_curves", "hardware", "code_version", "sigterm_as_interrupt"]
+
+
+def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
+    """Write atomically (temporary file, then rename) so a kill never leaves half a checkpoint."""
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise DistillhubError(f"--resume: no checkpoint at {path}; start the run without --resume")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any failure means the checkpoint is unusable
+        raise DistillhubError(f"--resume: checkpoint {path} is unreadable ({str(exc).splitlines()[0][:120]})") from None
+
+
+def write_curves(path: Path, rows: list[dict[str, Any]]) -> None:
+    if not rows:
+        return
+    keys = list(rows[0])
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def plot_curves(path: Path, rows: list[dict[str, Any]], *, x: str, title: str) -> None:
+    """Training return, periodic evaluation score, losses and inner lr against ``x``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not rows:
+        return
+    panels = [("train_return", "eval_score"), ("pg_loss",), ("v_loss",), ("inner_lr", "entropy")]
+    panels = [[k for k in p if any(k in r for r in rows)] for p in panels]
+    panels = [p for p in panels if p]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.3 * len(panels)), sharex=True)
+    axes = [axes] if len(panels) == 1 else list(axes)
+    for ax, keys in zip(axes, panels):
+        for k in keys:
+            pts = [(r[x], r[k]) for r in rows if r.get(k) not in (None, "")]
+            if pts:
+                xs, ys = zip(*pts)
+                ax.plot(xs, ys, ".-" if k == "eval_score" else "-", label=k, lw=1, ms=3)
+        ax.legend(loc="best", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel(x)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def hardware() -> str:
+    return f"{platform.machine()} {os.cpu_count()} cores, torch {torch.__version__} ({torch.get_num_threads()} threads)"
+
+
+def code_version() -> str:
+    from distillhub import __version__
+
+    try:
+        rev = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev = ""
+    return f"{__version__}" + (f" (git {rev})" if rev else "")
+
+
+@contextmanager
+def sigterm_as_interrupt():
+    """Treat SIGTERM like Ctrl-C so a terminated run still writes its checkpoint."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        old = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)

@@ -1,0 +1,118 @@
+"""Settings of distillation and RL runs: one dataclass each, a docstring per field, CLI-parsable."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, get_type_hints
+
+__all__ = ["PPMOSettings", "PPOSettings", "add_settings_arguments", "settings_from_args"]
+
+
+@dataclass
+class _Common:
+    dims: int = 2
+    """Degrees of freedom of N-D cart-pole (observation 4N, actions 2N)."""
+    seed: int = 0
+    """Seed of every random generator of the run (inits, rollouts, minibatches)."""
+    n_envs: int = 10
+    """Parallel environments per rollout."""
+    n_steps: int = 200
+    """Steps per environment per rollout."""
+    policy_epochs: int = 4
+    """Passes over each rollout."""
+    minibatch: int = 512
+    """Minibatch size of each policy/critic update."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip: float = 0.2
+    """PPO ratio clip (0.2 for cart-pole; the authors used 0.1 on Atari and MuJoCo)."""
+    ent_coef: float = 0.01
+    """Entropy bonus coefficient (computed from the re-trained policy, so it has a gradient)."""
+    vf_coef: float = 0.5
+    """Value-loss coefficient of the critic."""
+    max_grad_norm: float = 0.5
+    """Gradient-norm clip of every update."""
+    lr: float = 2.5e-4
+    """Adam learning rate (dataset, critic, and the PPO policy)."""
+    adam_eps: float = 1e-5
+    """Adam epsilon."""
+    time_budget_s: float = 0.0
+    """Stop after this many seconds of training (0: no limit; the run then stops at meta_epochs)."""
+    eval_every: int = 100
+    """Evaluate the current policy/dataset every this many (meta-)epochs."""
+    eval_learners: int = 50
+    """Learners (PPMO) or policy copies (PPO) in each periodic evaluation."""
+    eval_episodes: int = 10
+    """Episodes per learner in each periodic evaluation."""
+    checkpoint_every_s: float = 180.0
+    """Write a checkpoint at least this often (seconds); one is always written at the end."""
+    checkpoint_every: int = 0
+    """Also write a checkpoint every this many (meta-)epochs (0: only by time)."""
+    threads: int = 1
+    """torch CPU threads (small tensors run fastest on one)."""
+
+
+@dataclass
+class PPMOSettings(_Common):
+    """PPMO distillation of N-D cart-pole (SPEC section 6, the paper's Algorithm 1)."""
+
+    k: int = 0
+    """Dataset instances (0: k_min = N + 1)."""
+    meta_epochs: int = 20000
+    """Meta-epochs to run (each: one sampled learner, one rollout, policy_epochs passes)."""
+    distribution: str = "lambda"
+    """Learner distribution Lambda the dataset is distilled for."""
+    inner_lr: float = 0.02
+    """Initial learned inner learning rate."""
+    inner_lr_min: float = 1e-6
+    """Floor of the learned inner learning rate."""
+    x_init: str = "normal"
+    """Initial x: 'normal' (standard normal) or 'states' (real environment states)."""
+
+
+@dataclass
+class PPOSettings(_Common):
+    """PPO trained directly on the environment (CleanRL-style defaults)."""
+
+    epochs: int = 2000
+    """PPO iterations (one rollout and policy_epochs passes each)."""
+    learner: str = "mlp(L=2,h=64,act=tanh,init=orthogonal)"
+    """The policy network's learner spec."""
+
+
+def _field_docs(cls: type) -> dict[str, str]:
+    """Field docstrings (the string literal after each field) read from the source."""
+    import ast
+    import inspect
+
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        tree = ast.parse(inspect.getsource(klass))
+        body = tree.body[0].body
+        for a, b in zip(body, body[1:]):
+            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+                docs[a.target.id] = str(b.value.value)
+    return docs
+
+
+def add_settings_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: tuple[str, ...] = ()) -> None:
+    docs = _field_docs(cls)
+    hints = get_type_hints(cls)
+    for f in fields(cls):
+        if f.name in skip:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        parser.add_argument(flag, type=hints[f.name], default=f.default, dest=f.name,
+                            help=f"{docs.get(f.name, '')} (default: {f.default})")
+
+
+def settings_from_args(cls: type, args: argparse.Namespace, **overrides: Any):
+    values = {f.name: getattr(args, f.name) for f in fields(cls) if hasattr(args, f.name)}
+    values.update(overrides)
+    return cls(**values)

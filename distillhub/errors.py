@@ -1,0 +1,69 @@
+"""Every error distillhub raises on purpose.
+
+One base class, :class:`DistillhubError`; each subclass also inherits the built-in exception a
+caller would naturally catch (``FileNotFoundError``, ``ValueError``), so ``except ValueError``
+keeps working. The CLI turns any of them into one line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+__all__ = [
+    "DistillhubError",
+    "DatasetNotFoundError",
+    "InvalidDatasetError",
+    "UnsafeFileError",
+    "UnknownNameError",
+    "InvalidSpecError",
+    "did_you_mean",
+]
+
+
+def did_you_mean(name: str, candidates: Iterable[str]) -> str:
+    """Return ``" (did you mean `x`?)"`` for the closest candidate, or ``""``."""
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.5)
+    return f" (did you mean `{close[0]}`?)" if close else ""
+
+
+class DistillhubError(Exception):
+    """Base class of every error raised by distillhub on purpose."""
+
+
+class DatasetNotFoundError(DistillhubError, FileNotFoundError):
+    """A dataset name or path that resolves to nothing."""
+
+    def __init__(self, message: str, *, name: str | None = None) -> None:
+        super().__init__(message)
+        self.name = name
+
+    def __str__(self) -> str:  # FileNotFoundError would otherwise format (errno, strerror)
+        return self.args[0]
+
+
+class InvalidDatasetError(DistillhubError, ValueError):
+    """A dataset whose tensors or card are malformed or do not fit its task; ``field`` names the culprit."""
+
+    def __init__(self, message: str, *, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+class UnsafeFileError(DistillhubError, ValueError):
+    """A file that could only be loaded by executing pickled code."""
+
+
+class UnknownNameError(DistillhubError, ValueError):
+    """An unknown distribution, task, experiment or other registered name."""
+
+    def __init__(self, kind: str, name: str, candidates: Iterable[str]) -> None:
+        candidates = sorted(candidates)
+        super().__init__(
+            f"unknown {kind} `{name}`{did_you_mean(name, candidates)}; known: {', '.join(candidates)}"
+        )
+        self.name = name
+
+
+class InvalidSpecError(DistillhubError, ValueError):
+    """A malformed learner spec, architecture grid or other textual specification."""

@@ -1,0 +1,161 @@
+"""The evaluator (SPEC section 5): sample learners, train them one step, score them in batch."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from distillhub.dataset import Dataset
+from distillhub.envs.tasks import Task
+from distillhub.errors import DistillhubError
+from distillhub.evaluate.rollout import run_episodes
+from distillhub.evaluate.stats import summarize
+from distillhub.learners.distributions import Distribution, get_distribution
+from distillhub.learners.spec import LearnerSpec
+from distillhub.learners.stack import LearnerBatch
+
+__all__ = ["CellResult", "evaluate", "evaluate_random", "score_policies", "cell_seeds", "RANDOM_AGENT"]
+
+RANDOM_AGENT = "random-agent"
+ROW_FIELDS = (
+    "dataset", "distribution", "n_learners", "n_episodes", "seed",
+    "mean", "std", "iqm", "ci_low", "ci_high", "seconds", "device", "note",
+)
+
+
+@dataclass
+class CellResult:
+    """One (dataset, distribution) cell: every learner's score and their statistics."""
+
+    dataset: str
+    distribution: str
+    n_learners: int
+    n_episodes: int
+    seed: int
+    scores: np.ndarray
+    seconds: float
+    device: str
+    specs: list[str] = field(default_factory=list)
+    note: str = ""
+
+    @property
+    def stats(self) -> dict[str, float]:
+        return summarize(self.scores, seed=self.seed)
+
+    def row(self) -> dict[str, Any]:
+        s = self.stats
+        return {
+            "dataset": self.dataset, "distribution": self.distribution, "n_learners": self.n_learners,
+            "n_episodes": self.n_episodes, "seed": self.seed, **s, "seconds": round(self.seconds, 3),
+            "device": self.device, "note": self.note,
+        }
+
+
+def cell_seeds(seed: int) -> tuple[int, int]:
+    """Independent seeds for learner initialisation and for episodes, derived from one seed."""
+    a, b = np.random.SeedSequence(seed).generate_state(2, dtype=np.uint64)
+    return int(a) & (2**63 - 1), int(b) & (2**63 - 1)
+
+
+def _device(device: str | torch.device | None) -> torch.device:
+    if device in (None, "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(device)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise DistillhubError("--device cuda was requested but no CUDA device is available; use --device cpu")
+    return dev
+
+
+def score_policies(
+    policy: Callable[[torch.Tensor], torch.Tensor],
+    task: Task,
+    n_policies: int,
+    n_episodes: int,
+    *,
+    generator: torch.Generator,
+    device: torch.device | str = "cpu",
+    on_step: Callable[[int, int], None] | None = None,
+) -> torch.Tensor:
+    """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each.
+
+    ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits.
+    """
+    env = task.batched_env((n_policies, n_episodes), device=device)
+    returns = run_episodes(policy, env, generator, on_step=on_step)
+    return returns.mean(dim=1)
+
+
+def evaluate(
+    dataset: Dataset,
+    distribution: str | Distribution = "lambda",
+    *,
+    n_learners: int = 100,
+    n_episodes: int = 100,
+    seed: int = 0,
+    device: str | torch.device | None = "cpu",
+    max_envs: int = 20_000,
+    on_step: Callable[[int, int], None] | None = None,
+) -> CellResult:
+    """Score ``n_learners`` learners from ``distribution``, each trained one step on ``dataset``.
+
+    Learners are initialised on the CPU from a generator seeded by ``seed`` (so a seed means the
+    same learners on every device), trained together, and each runs ``n_episodes`` episodes with
+    sampled actions. Learners are processed in chunks of at most ``max_envs`` episodes at a time.
+    """
+    dist = get_distribution(distribution) if isinstance(distribution, str) else distribution
+    dev = _device(device)
+    init_seed, episode_seed = cell_seeds(seed)
+    g_init = torch.Generator().manual_seed(init_seed)
+    g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
+    task = dataset.task
+    start = time.perf_counter()
+    specs = dist.sample(n_learners, g_init)
+    per_chunk = max(1, max_envs // n_episodes)
+    scores = []
+    for lo in range(0, n_learners, per_chunk):
+        chunk = specs[lo : lo + per_chunk]
+        batch = LearnerBatch.init(chunk, task.obs_dim, task.n_actions, g_init, device=dev)
+        trained = dataset.train(batch)
+        with torch.no_grad():
+            s = score_policies(trained.forward, task, len(chunk), n_episodes, generator=g_ep, device=dev, on_step=on_step)
+        scores.append(trained.unsort(s).cpu())
+    seconds = time.perf_counter() - start
+    return CellResult(
+        dataset.name, dist.name, n_learners, n_episodes, seed,
+        torch.cat(scores).double().numpy(), seconds, str(dev), [str(s) for s in specs], dist.note,
+    )
+
+
+def evaluate_random(
+    task: Task,
+    *,
+    n_agents: int = 100,
+    n_episodes: int = 100,
+    seed: int = 0,
+    device: str | torch.device | None = "cpu",
+    dataset_name: str | None = None,
+) -> CellResult:
+    """The uniform random agent on ``task``: ``n_agents`` x ``n_episodes`` episodes."""
+    dev = _device(device)
+    _, episode_seed = cell_seeds(seed)
+    g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
+    start = time.perf_counter()
+
+    def uniform(obs: torch.Tensor) -> torch.Tensor:
+        return obs.new_zeros(*obs.shape[:2], task.n_actions)
+
+    s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev)
+    return CellResult(
+        dataset_name or task.name, RANDOM_AGENT, n_agents, n_episodes, seed,
+        s.cpu().double().numpy(), time.perf_counter() - start, str(dev), [], "uniform random actions",
+    )
+
+
+def learner_specs(dist: str, n: int, seed: int) -> Sequence[LearnerSpec]:
+    """The specs a cell with this distribution and seed samples (for inspection)."""
+    return get_distribution(dist).sample(n, torch.Generator().manual_seed(cell_seeds(seed)[0]))

@@ -1,0 +1,228 @@
+"""Tables: many cells at once, experiment definitions in ``eval/``, and output formats."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import yaml
+from tqdm.auto import tqdm
+
+from distillhub.dataset import Dataset
+from distillhub.envs.tasks import parse_task
+from distillhub.errors import DistillhubError, InvalidSpecError, UnknownNameError
+from distillhub.evaluate.core import RANDOM_AGENT, evaluate, evaluate_random
+from distillhub.learners.distributions import Distribution, get_distribution, grid_distributions, parse_arch_grid
+from distillhub.learners.spec import LearnerSpec
+
+__all__ = ["evaluate_table", "evaluate_arch_grid", "Experiment", "load_experiment", "run_experiment", "render", "FORMATS"]
+
+FORMATS = ("table", "md", "csv", "latex", "json")
+
+
+def _bar(total: int, desc: str, progress: bool):
+    return tqdm(total=total, desc=desc, unit="cell", disable=not progress, dynamic_ncols=True, leave=False)
+
+
+def evaluate_table(
+    datasets: Sequence[Dataset],
+    distributions: Sequence[str | Distribution],
+    *,
+    n_learners: int = 100,
+    n_episodes: int = 100,
+    seed: int = 0,
+    device: str | None = "cpu",
+    random_agent: bool = False,
+    progress: bool = False,
+) -> pd.DataFrame:
+    """One row per (dataset, distribution) cell, plus one random-agent row per dataset if asked."""
+    dists = [get_distribution(d) if isinstance(d, str) else d for d in distributions]
+    rows = []
+    bar = _bar(len(datasets) * (len(dists) + random_agent), "evaluating", progress)
+    for ds in datasets:
+        for dist in dists:
+            bar.set_postfix_str(f"{ds.name} / {dist.name}")
+            rows.append(evaluate(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device).row())
+            bar.update(1)
+        if random_agent:
+            rows.append(evaluate_random(ds.task, n_agents=n_learners, n_episodes=n_episodes, seed=seed, device=device,
+                                        dataset_name=ds.name).row())
+            bar.update(1)
+    bar.close()
+    return pd.DataFrame(rows)
+
+
+def evaluate_arch_grid(
+    dataset: Dataset,
+    grid: str | dict[str, list[int]],
+    *,
+    base: LearnerSpec | None = None,
+    paper_rows: bool = False,
+    n_learners: int = 100,
+    n_episodes: int = 100,
+    seed: int = 0,
+    device: str | None = "cpu",
+    progress: bool = False,
+) -> pd.DataFrame:
+    """One row per (L, h) cell of ``grid`` (``L=0..5,h=32..256``), with ``L`` and ``h`` columns."""
+    grid = parse_arch_grid(grid) if isinstance(grid, str) else grid
+    cells = grid_distributions(grid, base or LearnerSpec(), paper_rows=paper_rows)
+    rows = []
+    bar = _bar(len(cells), f"grid {dataset.name}", progress)
+    for L, h, dist in cells:
+        bar.set_postfix_str(f"L={L} h={h}")
+        row = evaluate(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device).row()
+        rows.append({"L": L, "h": h, **row})
+        bar.update(1)
+    bar.close()
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------- experiment definitions
+@dataclass
+class Experiment:
+    """An experiment definition read from ``eval/<name>.yaml``."""
+
+    name: str
+    title: str
+    kind: str  # "table" | "arch-grid" | "random-agent"
+    path: Path
+    datasets: list[dict[str, str]] = field(default_factory=list)
+    distributions: list[str] = field(default_factory=list)
+    tasks: list[str] = field(default_factory=list)
+    grid: str = ""
+    learner: str = ""
+    paper_rows: bool = False
+    n_learners: int = 100
+    n_episodes: int = 100
+    seed: int = 0
+    notes: list[str] = field(default_factory=list)
+    paper: dict[str, Any] = field(default_factory=dict)
+
+    def resolve(self, ref: str) -> Path:
+        p = Path(ref)
+        return p if p.is_absolute() else (self.path.parent / p).resolve()
+
+
+_KINDS = ("table", "arch-grid", "random-agent")
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    path = Path(path)
+    if path.is_dir():
+        raise DistillhubError(f"{path} is a folder; name an experiment definition such as eval/table1.yaml")
+    if not path.exists() and path.with_suffix(".yaml").exists():
+        path = path.with_suffix(".yaml")
+    if not path.is_file():
+        known = sorted(p.stem for p in path.parent.glob("*.yaml")) if path.parent.is_dir() else []
+        raise UnknownNameError("experiment", str(path), [str(path.parent / k) for k in known])
+    try:
+        d = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise DistillhubError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
+    if not isinstance(d, dict) or d.get("kind") not in _KINDS:
+        raise DistillhubError(f"{path}: field `kind` must be one of {', '.join(_KINDS)}")
+    known = set(Experiment.__dataclass_fields__) - {"path", "name"}
+    unknown = set(d) - known
+    if unknown:
+        raise DistillhubError(f"{path}: unknown field(s) {', '.join(sorted(unknown))}")
+    return Experiment(name=path.stem, path=path, **d)
+
+
+def _dataset_ref(exp: Experiment, entry: dict[str, str]) -> Dataset:
+    from distillhub.registry import load_dataset
+
+    src = entry["source"]
+    ds = load_dataset(exp.resolve(src) if ("/" in src or src.endswith(".pt")) else src)
+    if "label" in entry:
+        ds.card.meta["name"] = entry["label"]
+    return ds
+
+
+def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes: int | None = None,
+                   seed: int | None = None, device: str | None = "cpu", progress: bool = False) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Run a definition; return (long rows, the paper-shaped wide table)."""
+    n = n_learners or exp.n_learners
+    m = n_episodes or exp.n_episodes
+    sd = exp.seed if seed is None else seed
+    if exp.kind == "table":
+        datasets = [_dataset_ref(exp, e) for e in exp.datasets]
+        long = evaluate_table(datasets, exp.distributions, n_learners=n, n_episodes=m, seed=sd, device=device, progress=progress)
+        wide = pivot(long, index="dataset", columns="distribution", order=[d.name for d in datasets])
+    elif exp.kind == "arch-grid":
+        ds = _dataset_ref(exp, exp.datasets[0])
+        base = LearnerSpec.parse(exp.learner) if exp.learner else LearnerSpec()
+        long = evaluate_arch_grid(ds, exp.grid, base=base, paper_rows=exp.paper_rows, n_learners=n, n_episodes=m,
+                                  seed=sd, device=device, progress=progress)
+        wide = long.pivot(index="L", columns="h", values="mean")
+        wide.columns = [f"h={c}" for c in wide.columns]
+        wide.index = [f"L={i}" for i in wide.index]
+        wide = wide.round(1)
+    else:
+        rows = []
+        bar = _bar(len(exp.tasks), "random agent", progress)
+        for t in exp.tasks:
+            rows.append(evaluate_random(parse_task(t), n_agents=n, n_episodes=m, seed=sd, device=device).row())
+            bar.update(1)
+        bar.close()
+        long = pd.DataFrame(rows)
+        wide = pivot(long, index="dataset", columns="distribution", order=exp.tasks)
+    return long, wide
+
+
+def pivot(long: pd.DataFrame, *, index: str, columns: str, order: list[str] | None = None) -> pd.DataFrame:
+    """The paper's layout: one cell per (row, column), ``mean ± std``."""
+    cells = long.assign(cell=[f"{a:.1f} ± {b:.1f}" for a, b in zip(long["mean"], long["std"])])
+    wide = cells.pivot(index=index, columns=columns, values="cell")
+    wide = wide[list(dict.fromkeys(long[columns]))]
+    if order:
+        wide = wide.loc[[o for o in dict.fromkeys(order) if o in wide.index]]
+    wide.columns.name = None
+    return wide
+
+
+# ---------------------------------------------------------------------- formats
+def _latex(df: pd.DataFrame, index: bool) -> str:
+    def esc(v: Any) -> str:
+        return str(v).replace("\\", r"\textbackslash{}").replace("&", r"\&").replace("%", r"\%").replace("_", r"\_").replace("#", r"\#").replace("±", r"$\pm$")
+
+    cols = ([df.index.name or ""] if index else []) + [str(c) for c in df.columns]
+    lines = [r"\begin{tabular}{" + "l" * len(cols) + "}", r"\toprule", " & ".join(map(esc, cols)) + r" \\", r"\midrule"]
+    for idx, row in df.iterrows():
+        vals = ([idx] if index else []) + list(row.values)
+        lines.append(" & ".join(esc(v) for v in vals) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def render(long: pd.DataFrame, wide: pd.DataFrame | None, fmt: str) -> str:
+    """``table``/``md``/``latex`` render the wide table (or the long one); ``csv``/``json`` the long rows."""
+    if fmt not in FORMATS:
+        raise InvalidSpecError(f"unknown format `{fmt}`; choose one of {', '.join(FORMATS)}")
+    if fmt == "csv":
+        return long.to_csv(index=False)
+    if fmt == "json":
+        return json.dumps(json.loads(long.to_json(orient="records")), indent=2) + "\n"
+    show = wide if wide is not None else long
+    index = wide is not None
+    if fmt == "md":
+        return show.to_markdown(index=index) + "\n"
+    if fmt == "latex":
+        return _latex(show, index)
+    return show.to_string(index=index) + "\n"
+
+
+def brief(long: pd.DataFrame) -> pd.DataFrame:
+    """The long rows with the columns a terminal reader wants."""
+    keep = ["dataset", "distribution", "L", "h", "n_learners", "n_episodes", "mean", "std", "iqm", "ci_low", "ci_high", "seconds"]
+    out = long[[c for c in keep if c in long.columns]].copy()
+    for c in ("mean", "std", "iqm", "ci_low", "ci_high"):
+        out[c] = out[c].round(1)
+    return out
+
+
+__all__ += ["pivot", "brief", "RANDOM_AGENT"]

@@ -1,0 +1,137 @@
+"""Learner distributions (Lambda): how the evaluator and PPMO sample learners.
+
+The paper's six (Table 1) are registered by name; any learner spec string is also a
+distribution (every learner has that architecture, only the initialisation is random).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from distillhub.errors import InvalidSpecError, UnknownNameError
+from distillhub.learners.spec import LearnerSpec
+
+__all__ = ["Distribution", "DISTRIBUTIONS", "get_distribution", "parse_arch_grid", "grid_distributions"]
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """A named way of sampling learner specs; ``note`` says anything a reader must know."""
+
+    name: str
+    sampler: Callable[[int, torch.Generator], list[LearnerSpec]]
+    description: str = ""
+    note: str = ""
+
+    def sample(self, n: int, generator: torch.Generator) -> list[LearnerSpec]:
+        return self.sampler(n, generator)
+
+
+def _fixed(spec: LearnerSpec) -> Callable[[int, torch.Generator], list[LearnerSpec]]:
+    return lambda n, g: [spec] * n
+
+
+def _random_h(n: int, g: torch.Generator) -> list[LearnerSpec]:
+    hs = torch.randint(32, 257, (n,), generator=g).tolist()
+    return [LearnerSpec(h=h) for h in hs]
+
+
+def _random_L(n: int, g: torch.Generator) -> list[LearnerSpec]:
+    ls = torch.randint(1, 7, (n,), generator=g).tolist()
+    return [LearnerSpec(L=L, h=64, act="linear") for L in ls]
+
+
+LAMBDA = LearnerSpec()
+
+DISTRIBUTIONS: dict[str, Distribution] = {
+    d.name: d
+    for d in [
+        Distribution("lambda", _fixed(LAMBDA), "alpha_c 2x64 tanh, orthogonal (gain sqrt 2, output 0.01)"),
+        Distribution("ortho-1", _fixed(LearnerSpec(gain=1.0)), "alpha_c, orthogonal with gain 1 on every layer"),
+        Distribution("xe", _fixed(LearnerSpec(init="xavier")), "alpha_c, xavier-normal (gain sqrt 2, output 0.01)"),
+        Distribution("xe-1", _fixed(LearnerSpec(init="xavier", gain=1.0)), "alpha_c, xavier-normal with gain 1 on every layer"),
+        Distribution("random-h", _random_h, "alpha_c with width h uniform in 32..256 per learner"),
+        Distribution(
+            "random-L",
+            _random_L,
+            "1..6 hidden layers of width 64, uniform per learner",
+            note="as the authors ran it: purely linear layers (no activation), orthogonal init",
+        ),
+    ]
+}
+
+
+def get_distribution(name: str) -> Distribution:
+    """A registered distribution by name, or a fixed architecture from a learner spec string."""
+    if name in DISTRIBUTIONS:
+        return DISTRIBUTIONS[name]
+    if "(" in name:
+        spec = LearnerSpec.parse(name)
+        return Distribution(str(spec), _fixed(spec), f"every learner is {spec}")
+    raise UnknownNameError("distribution", name, DISTRIBUTIONS)
+
+
+def _parse_axis(key: str, text: str) -> list[int]:
+    text = text.strip()
+    try:
+        if ".." in text:
+            lo_s, hi_s = text.split("..", 1)
+            lo, hi = int(lo_s), int(hi_s)
+            if lo > hi:
+                raise ValueError
+            if key == "L":
+                return list(range(lo, hi + 1))
+            if lo < 1:
+                raise ValueError
+            values = []
+            v = lo
+            while v <= hi:
+                values.append(v)
+                v *= 2
+            return values
+        values = [int(v) for v in text.split(",") if v.strip()]
+        if not values:
+            raise ValueError
+        return values
+    except ValueError:
+        raise InvalidSpecError(
+            f"malformed --arch-grid axis `{key}={text}`: use a range `lo..hi` (L counts by one, h doubles) or a list `32,48,64`"
+        ) from None
+
+
+def parse_arch_grid(text: str) -> dict[str, list[int]]:
+    """Parse ``L=0..5,h=32..256`` (or ``L=1,2;h=32,48,64``) into ``{"L": [...], "h": [...]}``."""
+    usage = f"malformed --arch-grid `{text}`: expected e.g. `L=0..5,h=32..256` or `L=1,2,h=32,48,64`"
+    grid: dict[str, list[int]] = {}
+    for item in re.split(r"[,;]\s*(?=[A-Za-z_]\w*\s*=)", text.strip()):
+        m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*=\s*(.+?)\s*", item)
+        if not m:
+            raise InvalidSpecError(usage)
+        key, value = m.groups()
+        if key not in ("L", "h"):
+            raise InvalidSpecError(f"{usage} (unknown axis `{key}`; axes are L and h)")
+        if key in grid:
+            raise InvalidSpecError(f"{usage} (axis `{key}` given twice)")
+        grid[key] = _parse_axis(key, value)
+    if any(v < 0 for v in grid.get("L", [])) or any(v < 1 for v in grid.get("h", [])):
+        raise InvalidSpecError(f"{usage} (L must be >= 0 and h >= 1)")
+    return grid
+
+
+def grid_distributions(
+    grid: dict[str, list[int]], base: LearnerSpec = LAMBDA, *, paper_rows: bool = False
+) -> list[tuple[int, int, Distribution]]:
+    """One fixed-architecture distribution per (L, h) cell of ``grid``.
+
+    With ``paper_rows`` the row label ``L`` means L + 1 hidden layers, as the paper's Table 5 counts.
+    """
+    cells = []
+    for L in grid.get("L", [base.L]):
+        for h in grid.get("h", [base.h]):
+            spec = base.replace(L=L + 1 if paper_rows else L, h=h)
+            cells.append((L, h, Distribution(str(spec), _fixed(spec), f"every learner is {spec}")))
+    return cells

@@ -1,0 +1,65 @@
+"""Finding datasets: bundled names, artifact folders, and the authors' legacy files."""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+from distillhub.dataset import Dataset
+from distillhub.errors import DatasetNotFoundError, did_you_mean
+from distillhub.registry.legacy import LEGACY_SUFFIXES, import_legacy
+
+__all__ = ["load_dataset", "bundled_names", "bundled_path", "NAMESPACE"]
+
+NAMESPACE = "distillhub"
+
+
+def _data_root() -> Path:
+    return Path(str(resources.files("distillhub").joinpath("data")))
+
+
+def bundled_names() -> list[str]:
+    """Names of the datasets shipped inside the package."""
+    root = _data_root()
+    if not root.is_dir():
+        return []
+    return sorted(p.name for p in root.iterdir() if (p / "dataset.safetensors").is_file())
+
+
+def bundled_path(name: str) -> Path | None:
+    short = name.split("@", 1)[0]
+    if short.startswith(NAMESPACE + "/"):
+        short = short[len(NAMESPACE) + 1 :]
+    path = _data_root() / short
+    return path if (path / "dataset.safetensors").is_file() else None
+
+
+def load_dataset(name_or_path: str | os.PathLike) -> Dataset:
+    """Load a dataset from a bundled name (``cartpole-2d-k3``), an artifact folder, or an authors'
+    legacy ``.pt`` file (converted in memory, safely)."""
+    text = str(name_or_path)
+    path = Path(text).expanduser()
+    if path.is_dir():
+        return Dataset.load(path)
+    if path.is_file():
+        if path.suffix in LEGACY_SUFFIXES:
+            return import_legacy(path)
+        if path.name in ("dataset.safetensors", "README.md"):
+            return Dataset.load(path.parent)
+        raise DatasetNotFoundError(
+            f"{path} is neither a dataset folder nor a legacy .pt file; pass the folder holding dataset.safetensors",
+            name=text,
+        )
+    bundled = bundled_path(text)
+    if bundled is not None:
+        return Dataset.load(bundled)
+    looks_like_path = os.sep in text and not text.startswith(NAMESPACE + "/") or text.endswith(LEGACY_SUFFIXES)
+    if looks_like_path:
+        raise DatasetNotFoundError(f"no such file or folder: {text}", name=text)
+    names = bundled_names()
+    raise DatasetNotFoundError(
+        f"unknown dataset `{text}`{did_you_mean(text, names)}; bundled: {', '.join(names) or 'none'} "
+        "(or pass an artifact folder or a .pt file)",
+        name=text,
+    )
