@@ -1,3 +1,21 @@
-"""distillhub: a registry and toolkit for distilled reinforcement-learning datasets."""
+"""distillhub: a registry and toolkit for distilled reinforcement-learning datasets.
+
+>>> import distillhub as dh
+>>> ds = dh.load("cartpole-2d-k3")                      # a bundled dataset
+>>> trained = dh.train(my_module, ds)                    # one SGD step, any torch.nn.Module
+>>> dh.score(trained, ds, episodes=20)                   # pandas DataFrame
+>>> dh.evaluate(ds, ["lambda", "random-h"], n_learners=100)
+"""
 
 __version__ = "0.1.0"
+
+from distillhub.api import evaluate_df as evaluate  # noqa: E402
+from distillhub.api import evaluate_grid_df as evaluate_grid  # noqa: E402
+from distillhub.api import load, score, train  # noqa: E402
+from distillhub.dataset import Dataset  # noqa: E402
+from distillhub.errors import DistillhubError  # noqa: E402
+from distillhub.learners import LearnerSpec, get_distribution  # noqa: E402
+from distillhub.registry.legacy import import_legacy  # noqa: E402
+
+__all__ = ["Dataset", "DistillhubError", "LearnerSpec", "evaluate", "evaluate_grid", "get_distribution",
+           "import_legacy", "load", "score", "train", "__version__"]

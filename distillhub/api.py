@@ -1,0 +1,97 @@
+"""The Python API for NAS and hyper-parameter scripts: load, train one step, score, tabulate."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+
+import pandas as pd
+import torch
+
+from distillhub.dataset import Dataset
+from distillhub.envs.tasks import Task
+from distillhub.errors import DistillhubError
+from distillhub.evaluate.core import cell_seeds, score_policies
+from distillhub.evaluate.stats import summarize
+from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table
+from distillhub.registry import load_dataset
+
+__all__ = ["load", "train", "score", "evaluate_df", "evaluate_grid_df"]
+
+
+def load(name_or_path: str | os.PathLike) -> Dataset:
+    """A dataset by bundled name (``cartpole-2d-k3``), artifact folder, or authors' ``.pt`` file."""
+    return load_dataset(name_or_path)
+
+
+def _as_dataset(dataset: Dataset | str | os.PathLike) -> Dataset:
+    return dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
+
+
+def train(models: torch.nn.Module | Sequence[torch.nn.Module], dataset: Dataset | str, *, inplace: bool = False):
+    """Train one model, or each of a list, one SGD step on ``dataset`` (copies unless ``inplace``)."""
+    ds = _as_dataset(dataset)
+    if isinstance(models, torch.nn.Module):
+        return ds.train_module(models, inplace=inplace)
+    return [ds.train_module(m, inplace=inplace) for m in models]
+
+
+def score(
+    models: torch.nn.Module | Sequence[torch.nn.Module],
+    dataset_or_task: Dataset | Task | str,
+    *,
+    episodes: int = 100,
+    seed: int = 0,
+    names: Sequence[str] | None = None,
+    device: str = "cpu",
+) -> pd.DataFrame:
+    """Score policies (modules mapping ``[B, *obs]`` to ``[B, n_actions]`` logits) in the task.
+
+    Each model runs ``episodes`` episodes at once with actions sampled from softmax(logits).
+    Returns one row per model: ``model, mean, std`` (across episodes) and ``seconds``.
+    """
+    task = dataset_or_task if isinstance(dataset_or_task, Task) else _as_dataset(dataset_or_task).task
+    models = [models] if isinstance(models, torch.nn.Module) else list(models)
+    names = list(names) if names is not None else [f"model-{i}" for i in range(len(models))]
+    if len(names) != len(models):
+        raise DistillhubError(f"score(): {len(models)} models but {len(names)} names")
+    rows = []
+    for name, model in zip(names, models):
+        g = torch.Generator(device=device).manual_seed(cell_seeds(seed)[1])
+        start = time.perf_counter()
+        model = model.to(device)
+
+        def policy(obs: torch.Tensor, model=model) -> torch.Tensor:
+            return model(obs.reshape(-1, *task.obs_shape)).reshape(*obs.shape[:2], task.n_actions)
+
+        env = task.batched_env((1, episodes), device=device)
+        from distillhub.evaluate.rollout import run_episodes
+
+        with torch.no_grad():
+            returns = run_episodes(policy, env, g)[0].double().cpu().numpy()
+        s = summarize(returns, seed=seed)
+        rows.append({"model": name, "mean": s["mean"], "std": s["std"], "iqm": s["iqm"], "episodes": episodes,
+                     "seconds": round(time.perf_counter() - start, 3)})
+    return pd.DataFrame(rows)
+
+
+def evaluate_df(datasets, distributions=("lambda",), *, n_learners: int = 100, n_episodes: int = 100, seed: int = 0,
+                device: str = "cpu") -> pd.DataFrame:
+    """The evaluator's rows (dataset x distribution) as a DataFrame."""
+    if isinstance(datasets, (str, os.PathLike, Dataset)):
+        datasets = [datasets]
+    return evaluate_table([_as_dataset(d) for d in datasets], list(distributions), n_learners=n_learners,
+                          n_episodes=n_episodes, seed=seed, device=device)
+
+
+def evaluate_grid_df(dataset, grid: str = "L=0..5,h=32..256", *, act: str = "tanh", n_learners: int = 100,
+                     n_episodes: int = 100, seed: int = 0, device: str = "cpu") -> pd.DataFrame:
+    """One row per (L, h) architecture of ``grid``, each cell ``n_learners`` x ``n_episodes``."""
+    from distillhub.learners.spec import LearnerSpec
+
+    return evaluate_arch_grid(_as_dataset(dataset), grid, base=LearnerSpec(act=act), n_learners=n_learners,
+                              n_episodes=n_episodes, seed=seed, device=device)
+
+
+del score_policies  # re-exported through distillhub.evaluate

@@ -1,0 +1,95 @@
+"""PPMO and PPO through the real CLI with tiny budgets; exact resume after a kill."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from distillhub.dataset import Dataset
+
+TINY = ["--dims", "1", "--n-steps", "16", "--n-envs", "4", "--minibatch", "32", "--eval-every", "4",
+        "--eval-learners", "3", "--eval-episodes", "2", "--seed", "3"]
+
+
+def _cli(*args, check=True, **kw):
+    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=300, **kw)
+    if check:
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+def _curves(path: Path):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(f)]
+
+
+def test_distill_writes_artifact_curves_plot_and_card(tmp_path):
+    out = tmp_path / "run"
+    _cli("distill", "cartpole", *TINY, "--meta-epochs", "8", "--out", str(out), "--no-progress")
+    ds = Dataset.load(out / "dataset")
+    assert ds.k == 2 and ds.task.name == "cartpole-1d"
+    meta = ds.card.meta
+    assert meta["provenance"]["algorithm"] == "ppmo" and meta["provenance"]["meta_epochs"] == 8
+    assert meta["provenance"]["settings"]["n_steps"] == 16
+    assert meta["results"][0]["n_learners"] == 100 and meta["results"][0]["distribution"] == "lambda"
+    rows = _curves(out / "curves.csv")
+    assert len(rows) == 8 and {"train_return", "pg_loss", "v_loss", "inner_lr"} <= set(rows[0])
+    assert (out / "curves.png").stat().st_size > 1000
+    # the learned inner lr moved from its initial 0.02
+    assert float(ds.inner_lr) != pytest.approx(0.02)
+
+
+def test_existing_run_folder_needs_resume(tmp_path):
+    out = tmp_path / "run"
+    _cli("distill", "cartpole", *TINY, "--meta-epochs", "2", "--out", str(out), "--no-progress")
+    proc = _cli("distill", "cartpole", *TINY, "--meta-epochs", "2", "--out", str(out), "--no-progress", check=False)
+    assert proc.returncode == 2 and "--resume" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_killed_run_resumes_to_the_same_result(tmp_path):
+    total = "60"
+    ref, killed = tmp_path / "ref", tmp_path / "killed"
+    _cli("distill", "cartpole", *TINY, "--meta-epochs", total, "--out", str(ref), "--no-progress")
+
+    args = [sys.executable, "-m", "distillhub", "distill", "cartpole", *TINY, "--meta-epochs", total,
+            "--checkpoint-every", "3", "--out", str(killed), "--no-progress"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt = killed / "checkpoint.pt"
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    state = torch.load(ckpt, weights_only=True)
+    if state["epoch"] >= int(total):
+        pytest.skip("the run finished before it could be killed")
+    _cli("distill", "cartpole", *TINY, "--meta-epochs", total, "--out", str(killed), "--resume", "--no-progress")
+
+    a, b = load_file(ref / "dataset/dataset.safetensors"), load_file(killed / "dataset/dataset.safetensors")
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    assert _curves(ref / "curves.csv") == _curves(killed / "curves.csv")
+
+
+def test_resume_with_other_settings_is_refused(tmp_path):
+    out = tmp_path / "run"
+    _cli("distill", "cartpole", *TINY, "--meta-epochs", "2", "--out", str(out), "--no-progress")
+    proc = _cli("distill", "cartpole", *TINY[:-1], "4", "--meta-epochs", "4", "--out", str(out), "--resume",
+                "--no-progress", check=False)
+    assert proc.returncode == 2 and "seed" in proc.stderr
+
+
+def test_ppo_baseline_runs_and_checkpoints(tmp_path):
+    out = tmp_path / "ppo"
+    proc = _cli("rl", "cartpole", "--dims", "1", "--epochs", "3", "--n-steps", "16", "--eval-every", "0",
+                "--out", str(out), "--no-progress")
+    assert "PPO cartpole-1d after 3 epochs" in proc.stdout
+    assert (out / "checkpoint.pt").exists() and len(_curves(out / "curves.csv")) == 3

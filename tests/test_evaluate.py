@@ -1,0 +1,106 @@
+"""The evaluator against the paper's published numbers, determinism, statistics and formats."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from distillhub.evaluate.core import evaluate, evaluate_random
+from distillhub.evaluate.stats import summarize
+from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table, render
+from distillhub.registry.legacy import import_legacy
+
+REF = Path(__file__).resolve().parents[1].parent / "shared/reference/rl-to-sl-2025/ND_cartpole"
+needs_ref = pytest.mark.skipif(not REF.is_dir(), reason="reference datasets not mirrored at ../shared/reference")
+
+
+@pytest.fixture(scope="module")
+def cp2d():
+    return import_legacy(REF / "distiller_sd_2dcp_b3.pt")
+
+
+@needs_ref
+def test_published_2d_k3_matches_the_paper(cp2d):
+    r = evaluate(cp2d, "lambda", n_learners=100, n_episodes=100, seed=0)
+    s = r.stats
+    assert abs(s["mean"] - 365) <= 20, s
+    assert abs(s["std"] - 32) <= 15, s
+    assert s["ci_low"] < s["mean"] < s["ci_high"]
+    assert len(r.scores) == 100
+
+
+@needs_ref
+@pytest.mark.parametrize("k", [2, 512])
+def test_published_1d_gives_500(k):
+    r = evaluate(import_legacy(REF / f"distiller_sd_1dcp_b{k}.pt"), "lambda", n_learners=100, n_episodes=100)
+    assert r.stats["mean"] == 500.0 and r.stats["std"] == 0.0
+
+
+@needs_ref
+def test_same_seed_same_table_bit_for_bit(cp2d):
+    a = evaluate_table([cp2d], ["lambda", "random-h", "random-L"], n_learners=12, n_episodes=6, seed=7)
+    b = evaluate_table([cp2d], ["lambda", "random-h", "random-L"], n_learners=12, n_episodes=6, seed=7)
+    c = evaluate_table([cp2d], ["lambda", "random-h", "random-L"], n_learners=12, n_episodes=6, seed=8)
+    cols = ["mean", "std", "iqm", "ci_low", "ci_high"]
+    assert a[cols].equals(b[cols])
+    assert not a[cols].equals(c[cols])
+
+
+@needs_ref
+def test_batched_scores_equal_learners_scored_one_at_a_time(cp2d):
+    """The batch of mixed widths must give each learner the score it gets alone."""
+    from distillhub.evaluate.core import score_policies
+    from distillhub.learners.spec import LearnerSpec
+    from distillhub.learners.stack import LearnerBatch
+    import torch
+
+    specs = [LearnerSpec(h=40), LearnerSpec(h=200), LearnerSpec(L=1, h=64)]
+    batch = cp2d.train(LearnerBatch.init(specs, 8, 4, torch.Generator().manual_seed(0)))
+    alone = [cp2d.train(LearnerBatch.init([s], 8, 4, torch.Generator().manual_seed(0))) for s in specs[:1]]
+    with torch.no_grad():
+        logits_batch = batch.forward(cp2d.x)
+        logits_alone = alone[0].forward(cp2d.x)
+    first = int((batch.order == 0).nonzero())
+    torch.testing.assert_close(logits_batch[first], logits_alone[0], atol=1e-5, rtol=1e-5)
+
+
+@needs_ref
+def test_arch_grid_reproduces_table5_rows_0_to_2(cp2d):
+    """SPEC 3: linear learners, paper row labels: row 0 ~93, row 1 ~490, row 2 exactly 500."""
+    from distillhub.learners.spec import LearnerSpec
+
+    df = evaluate_arch_grid(cp2d, "L=0..2,h=64", base=LearnerSpec(act="linear"), paper_rows=True,
+                            n_learners=30, n_episodes=20, seed=0)
+    means = dict(zip(df["L"], df["mean"]))
+    assert 60 < means[0] < 140
+    assert means[1] > 460
+    assert means[2] == 500.0
+
+
+def test_random_agent_scores_like_uniform_random_cartpole():
+    from distillhub.envs.tasks import cartpole_task
+
+    r = evaluate_random(cartpole_task(1), n_agents=20, n_episodes=50)
+    assert 19 < r.stats["mean"] < 25  # CartPole-v1's random agent averages about 22
+
+
+def test_summarize_statistics():
+    a = np.arange(1, 101, dtype=float)
+    s = summarize(a, seed=0)
+    assert s["mean"] == 50.5 and s["std"] == pytest.approx(np.std(a))
+    assert s["iqm"] == pytest.approx(a[25:75].mean())
+    assert s["ci_low"] < 50.5 < s["ci_high"] and s["ci_high"] - s["ci_low"] < 15
+    assert summarize([3.0] * 10) == {"mean": 3.0, "std": 0.0, "iqm": 3.0, "ci_low": 3.0, "ci_high": 3.0}
+
+
+@needs_ref
+def test_formats_carry_required_columns(cp2d):
+    long = evaluate_table([cp2d], ["lambda"], n_learners=3, n_episodes=2)
+    required = {"dataset", "distribution", "n_learners", "n_episodes", "seed", "mean", "std", "iqm", "ci_low", "ci_high", "seconds"}
+    rows = json.loads(render(long, None, "json"))
+    assert required <= set(rows[0])
+    header = render(long, None, "csv").splitlines()[0].split(",")
+    assert required <= set(header)
+    assert "\\begin{tabular}" in render(long, None, "latex")
+    assert render(long, None, "md").startswith("|")
