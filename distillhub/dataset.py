@@ -189,6 +189,7 @@ class Dataset:
             (tmp / CARD_FILE).write_text(render_card(self.card), encoding="utf-8")
             folder.mkdir(exist_ok=True)
             for name in (TENSORS_FILE, CARD_FILE):
+                os.chmod(tmp / name, 0o644)
                 os.replace(tmp / name, folder / name)
         finally:
             for p in tmp.glob("*"):
