@@ -20,6 +20,13 @@ EPILOG = """examples:
 Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``distillhub eval: error: ... (see --help)``, exit code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def _positive(text: str) -> int:
     try:
         v = int(text)
@@ -35,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     from distillhub.evaluate.tables import FORMATS
     from distillhub.learners.distributions import DISTRIBUTIONS
 
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="distillhub",
         description="Distilled reinforcement-learning datasets: evaluate, distil, import and tabulate.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -13,7 +13,6 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-
 from distillhub.card import parse_card, render_card
 from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset
 from distillhub.envs import cartpole_task

@@ -3,7 +3,6 @@ batched torch implementation checked step for step against it."""
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import gymnasium as gym
@@ -15,7 +14,6 @@ from gymnasium.utils.env_checker import check_env
 from distillhub.envs import ENV_ID, BatchedNDCartPole, NDCartPoleEnv
 
 DIMS = [1, 2, 3, 4, 5]
-THETA_LIMIT = 12 * 2 * math.pi / 360
 
 
 def make(dims: int) -> gym.Env:

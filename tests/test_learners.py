@@ -98,7 +98,7 @@ def test_malformed_spec_dict_raises(d):
         LearnerSpec.from_dict(d)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: LearnerSpec accepts a non-finite gain (mlp(gain=nan)), giving NaN weights")
+@pytest.mark.xfail(strict=True, reason="BUG: LearnerSpec accepts a non-finite gain or out_gain (mlp(gain=nan), mlp(out_gain=inf)), giving NaN/Inf weights")
 @pytest.mark.parametrize("text", ["mlp(gain=nan)", "mlp(out_gain=inf)"])
 def test_non_finite_gain_rejected(text):
     with pytest.raises(InvalidSpecError):

@@ -47,6 +47,8 @@ class PPMORun:
         self.name = name or f"cartpole-{self.s.dims}d-k{self.s.k}"
         self.out = Path(out_dir)
         self.dist = get_distribution(self.s.distribution)
+        probe = {str(sp) for sp in self.dist.sample(8, torch.Generator().manual_seed(0))}
+        self._learner_spec = probe.pop() if len(probe) == 1 else self.dist.description
         self._init_state()
 
     # ------------------------------------------------------------------ state
@@ -170,8 +172,7 @@ class PPMORun:
     def current_dataset(self, x=None, y=None, lr=None) -> Dataset:
         return Dataset.from_tensors(
             self.x if x is None else x, self.y if y is None else y, self.lr if lr is None else lr, self.task,
-            name=self.name, distribution=self.s.distribution, learner_spec=str(self.dist.sample(1, torch.Generator())[0])
-            if self.s.distribution != "random-h" else self.s.distribution,
+            name=self.name, distribution=self.s.distribution, learner_spec=self._learner_spec,
             provenance={"kind": "distilled", "algorithm": "ppmo"},
         )
 
