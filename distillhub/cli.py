@@ -93,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     output_args(t)
 
     i = sub.add_parser("import", help="convert an authors' published .pt file into a distillhub dataset folder",
-                       description="Convert a legacy N-D cart-pole file (torch.save dict of x, y, inner_lr) into an "
+                       description="Convert an authors' legacy file (N-D cart-pole or Atari torch.save dict of x, y, inner_lr, "
+                       "with --encoder for Atari encoder levels; MuJoCo *_b64_state.ckpt) into an "
                        "artifact folder (dataset.safetensors + README.md card with its provenance). The file is read "
                        "with weights_only=True: nothing in it is executed.")
     i.add_argument("path", metavar="PATH")
@@ -102,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--k", type=_positive, help="expected number of instances (checked against the file)")
     i.add_argument("--name", help="dataset name in the card")
     i.add_argument("--source-url", help="upstream URL to record (known published files are recognised by sha256)")
+    i.add_argument("--encoder", metavar="ENCODER_PT", help="Atari: the authors' encoder_sd.pt that goes with PATH")
 
     d = sub.add_parser("distill", help="distil a dataset with PPMO",
                        description="Distil an N-D cart-pole dataset with PPMO (the paper's Algorithm 1). Writes "
@@ -198,7 +200,8 @@ def cmd_table(args: argparse.Namespace) -> int:
 def cmd_import(args: argparse.Namespace) -> int:
     from distillhub.registry.legacy import import_legacy
 
-    ds = import_legacy(args.path, task=args.task, k=args.k, name=args.name, source_url=args.source_url)
+    ds = import_legacy(args.path, task=args.task, k=args.k, name=args.name, source_url=args.source_url,
+                       encoder=args.encoder)
     out = Path(args.out) if args.out else Path(ds.name.replace("/", "-"))
     ds.save(out)
     print(f"imported {args.path} -> {out} ({ds.name}: {ds.task.name}, k = {ds.k}, inner lr {float(ds.inner_lr):.4g})")

@@ -69,6 +69,7 @@ class Dataset:
         license: str = "mit",
         description: str = "",
         tags: list[str] | None = None,
+        extras: dict[str, torch.Tensor] | None = None,
     ) -> Dataset:
         x = x.detach().to("cpu", torch.float32).contiguous()
         y = y.detach().to("cpu", torch.float32).contiguous()
@@ -90,7 +91,7 @@ class Dataset:
             "provenance": provenance,
             "results": [],
         }
-        ds = cls(x, y, lr, task, Card(meta))
+        ds = cls(x, y, lr, task, Card(meta), dict(extras or {}))
         ds.validate()
         return ds
 
@@ -127,6 +128,13 @@ class Dataset:
                 f"(k = {self.k} instances x {task.n_actions} actions)",
                 field="y",
             )
+        for key, shape in (("y_logstd", (1, task.n_actions)), ("obs_mean", task.obs_shape), ("obs_var", task.obs_shape)):
+            if key in self.extras and tuple(self.extras[key].shape) != tuple(shape):
+                raise InvalidDatasetError(
+                    f"{where}: `{key}` has shape {list(self.extras[key].shape)} but {task.name} needs {list(shape)}", field=key
+                )
+        if "obs_var" in self.extras and (self.extras["obs_var"] < 0).any():
+            raise InvalidDatasetError(f"{where}: `obs_var` has negative variances", field="obs_var")
         if self.inner_lr.dim() != 0:
             raise InvalidDatasetError(f"{where}: `inner_lr` must be a scalar, got shape {list(self.inner_lr.shape)}", field="inner_lr")
         if self.card.meta.get("k") != self.k:

@@ -12,4 +12,4 @@ seed: 0
 notes:
   - "As the authors' code ran it: purely linear networks (no activation), orthogonal init (gain sqrt 2, output 0.01)."
   - "Row L has L + 1 hidden layers of width h (the paper counts hidden layers after the first); row 0 is in -> h -> out."
-  - "Paper: row 0 about 93, row 1 about 490, rows 2+ 500 for every width."
+  - "Paper: row 0 about 93, row 1 about 490, row 2 exactly 500 for every width."

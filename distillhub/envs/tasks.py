@@ -8,9 +8,21 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from distillhub.envs.cartpole import ENV_ID, BatchedNDCartPole
-from distillhub.errors import InvalidDatasetError, UnknownNameError
+from distillhub.errors import DistillhubError, InvalidDatasetError, UnknownNameError
 
-__all__ = ["Task", "cartpole_task", "task_from_dict", "parse_task"]
+__all__ = ["Task", "cartpole_task", "atari_task", "mujoco_task", "task_from_dict", "parse_task", "ATARI_ACTIONS", "MUJOCO_V4"]
+
+# minimal action sets of the paper's games
+ATARI_ACTIONS = {"Centipede": 18, "MsPacman": 9, "Pong": 6, "SpaceInvaders": 6}
+ATARI_PREPROCESSING = (
+    "NoFrameskip-v4 semantics, up to 30 no-ops at reset, frame skip 4 with max over the last two frames, "
+    "84x84 grayscale scaled to [0, 1], 4 stacked frames; no life-loss termination, no fire-on-reset, raw score"
+)
+# gymnasium -v4 observation and action sizes of the published MuJoCo datasets
+MUJOCO_V4 = {
+    "Ant": (27, 8), "HalfCheetah": (17, 6), "Hopper": (11, 3), "Humanoid": (376, 17), "HumanoidStandup": (376, 17),
+    "InvertedDoublePendulum": (11, 1), "Reacher": (11, 2), "Walker2d": (17, 6),
+}
 
 
 @dataclass(frozen=True)
@@ -32,8 +44,8 @@ class Task:
 
     @property
     def k_min(self) -> int:
-        """Fewest instances that can separate the actions: ceil(c / 2) + 1."""
-        return math.ceil(self.n_actions / 2) + 1
+        """Fewest instances that can separate the actions: ceil(c / 2) + 1 (1 for continuous actions)."""
+        return math.ceil(self.n_actions / 2) + 1 if self.action_space == "discrete" else 1
 
     @property
     def obs_dim(self) -> int:
@@ -43,16 +55,21 @@ class Task:
         """A batched torch implementation of this task's environment."""
         if self.env_id == ENV_ID:
             return BatchedNDCartPole(self.env_kwargs["dims"], batch_shape, device=device)
-        raise NotImplementedError(f"no batched implementation of {self.env_id} yet")
+        raise DistillhubError(
+            f"evaluating {self.env_id} is not supported by this version of distillhub yet "
+            "(N-D cart-pole only; Atari and MuJoCo evaluation are on the roadmap)"
+        )
 
     def to_dict(self) -> dict[str, Any]:
+        space = {"type": self.action_space, "n": self.n_actions} if self.action_space == "discrete" else {
+            "type": self.action_space, "shape": [self.n_actions]}
         return {
             "name": self.name,
             "env_id": self.env_id,
             "env_kwargs": dict(self.env_kwargs),
             "preprocessing": self.preprocessing,
             "observation_shape": list(self.obs_shape),
-            "action_space": {"type": self.action_space, "n": self.n_actions},
+            "action_space": space,
         }
 
 
@@ -69,6 +86,25 @@ def cartpole_task(dims: int) -> Task:
     )
 
 
+def atari_task(game: str) -> Task:
+    if game not in ATARI_ACTIONS:
+        raise UnknownNameError("Atari game", game, ATARI_ACTIONS)
+    return Task(
+        name=game.lower(), env_id=f"{game}NoFrameskip-v4", obs_shape=(4, 84, 84), n_actions=ATARI_ACTIONS[game],
+        preprocessing=ATARI_PREPROCESSING,
+    )
+
+
+def mujoco_task(env: str, version: str = "v4") -> Task:
+    if env not in MUJOCO_V4:
+        raise UnknownNameError("MuJoCo environment", env, MUJOCO_V4)
+    obs, act = MUJOCO_V4[env]
+    return Task(
+        name=env.lower(), env_id=f"{env}-{version}", obs_shape=(obs,), action_space="continuous", n_actions=act,
+        preprocessing="observations normalised by running mean/variance, clipped to +-10",
+    )
+
+
 _CARTPOLE_RE = re.compile(r"^cartpole-(\d+)d$")
 
 
@@ -77,7 +113,14 @@ def parse_task(name: str) -> Task:
     m = _CARTPOLE_RE.match(name)
     if m and int(m.group(1)) >= 1:
         return cartpole_task(int(m.group(1)))
-    raise UnknownNameError("task", name, ["cartpole-1d", "cartpole-2d", "cartpole-3d", "cartpole-4d", "cartpole-5d"])
+    for game in ATARI_ACTIONS:
+        if name == game.lower():
+            return atari_task(game)
+    for env in MUJOCO_V4:
+        if name == env.lower():
+            return mujoco_task(env)
+    known = [f"cartpole-{n}d" for n in range(1, 6)] + [g.lower() for g in ATARI_ACTIONS] + [e.lower() for e in MUJOCO_V4]
+    raise UnknownNameError("task", name, known)
 
 
 def task_from_dict(d: dict[str, Any]) -> Task:
@@ -88,6 +131,11 @@ def task_from_dict(d: dict[str, Any]) -> Task:
     if env_id == ENV_ID:
         kwargs = d.get("env_kwargs") or {}
         task = cartpole_task(kwargs.get("dims"))
+    elif isinstance(env_id, str) and env_id.endswith("NoFrameskip-v4") and env_id[: -len("NoFrameskip-v4")] in ATARI_ACTIONS:
+        task = atari_task(env_id[: -len("NoFrameskip-v4")])
+    elif isinstance(env_id, str) and env_id.rsplit("-", 1)[0] in MUJOCO_V4 and env_id.rsplit("-", 1)[-1] in ("v4", "v5"):
+        env, version = env_id.rsplit("-", 1)
+        task = mujoco_task(env, version)
     else:
         raise InvalidDatasetError(f"card field `task.env_id`: unsupported environment {env_id!r}", field="task.env_id")
     shape = d.get("observation_shape")
@@ -96,7 +144,8 @@ def task_from_dict(d: dict[str, Any]) -> Task:
             f"card field `task.observation_shape` is {list(shape)} but {task.name} observes {list(task.obs_shape)}",
             field="task.observation_shape",
         )
-    n = (d.get("action_space") or {}).get("n")
+    space = d.get("action_space") or {}
+    n = space.get("n", (space.get("shape") or [None])[0])
     if n is not None and n != task.n_actions:
         raise InvalidDatasetError(
             f"card field `task.action_space.n` is {n} but {task.name} has {task.n_actions} actions",

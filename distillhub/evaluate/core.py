@@ -113,6 +113,7 @@ def evaluate(
     g_init = torch.Generator().manual_seed(init_seed)
     g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
     task = dataset.task
+    task.batched_env((1, 1), device=dev)  # fails early, with a clear message, for tasks not evaluable here
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
     per_chunk = max(1, max_envs // n_episodes)

@@ -18,7 +18,7 @@ from typing import Any
 import torch
 
 from distillhub.dataset import Dataset, sha256_file
-from distillhub.envs.tasks import Task, cartpole_task, parse_task
+from distillhub.envs.tasks import ATARI_ACTIONS, MUJOCO_V4, Task, atari_task, cartpole_task, mujoco_task, parse_task
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnsafeFileError
 
 __all__ = ["safe_torch_load", "import_legacy", "known_upstream", "LEGACY_SUFFIXES"]
@@ -53,18 +53,81 @@ def safe_torch_load(path: str | os.PathLike) -> dict[str, torch.Tensor]:
         ) from None
     except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as exc:
         raise InvalidDatasetError(f"{path}: not a readable torch file ({str(exc).splitlines()[0][:160]})", field="file") from None
-    if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):
+    flat: dict[str, torch.Tensor] = {}
+
+    def walk(prefix: str, node) -> None:
+        if isinstance(node, torch.Tensor):
+            flat[prefix] = node
+        elif isinstance(node, dict) and prefix.count(".") < 4:
+            for key, value in node.items():
+                walk(f"{prefix}.{key}" if prefix else str(key), value)
+        else:
+            raise InvalidDatasetError(f"{path}: expected a (nested) dict of tensors, found {type(node).__name__} at "
+                                      f"`{prefix or '<top>'}`", field=prefix or "file")
+
+    if not isinstance(obj, dict):
         raise InvalidDatasetError(f"{path}: expected a dict of tensors, got {type(obj).__name__}", field="file")
-    return obj
+    walk("", obj)
+    return flat
 
 
-def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path) -> Task:
+def _game_from_path(path: str | None) -> str | None:
+    """``Atari/SpaceInvaders/l3/...`` -> ``SpaceInvaders``; ``MuJoCo/hopper_b64_state.ckpt`` -> ``Hopper``."""
+    if not path:
+        return None
+    parts = Path(path).parts
+    if len(parts) >= 2 and parts[0] == "Atari":
+        return parts[1] if parts[1] in ATARI_ACTIONS else None
+    if len(parts) >= 2 and parts[0] == "MuJoCo":
+        stem = parts[1].split("_")[0]
+        return next((env for env in MUJOCO_V4 if env.lower() == stem), None)
+    return None
+
+
+def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None) -> Task:
+    where = f"{path}: cannot infer the task from x {list(x.shape)} and y {list(y.shape)}"
     if x.dim() == 2 and y.dim() == 2 and x.shape[1] % 4 == 0 and y.shape[1] == x.shape[1] // 2 and x.shape[1] > 0:
         return cartpole_task(x.shape[1] // 4)
+    if x.dim() == 4 and tuple(x.shape[1:]) == (4, 84, 84) and y.dim() == 2:
+        games = [g for g, n in ATARI_ACTIONS.items() if n == y.shape[1]]
+        if hint in games:
+            return atari_task(hint)
+        if len(games) == 1:
+            return atari_task(games[0])
+        raise InvalidDatasetError(f"{where}: {y.shape[1]} actions fit {', '.join(games) or 'no known game'}; "
+                                  "pass the task explicitly (--task spaceinvaders)", field="y")
+    raise InvalidDatasetError(f"{where}; pass it explicitly (--task cartpole-3d)", field="x")
+
+
+def _infer_mujoco(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None) -> Task:
+    envs = [e for e, (o, a) in MUJOCO_V4.items() if x.dim() == 2 and y.dim() == 2 and (o, a) == (x.shape[1], y.shape[1])]
+    if hint in envs:
+        return mujoco_task(hint)
+    if len(envs) == 1:
+        return mujoco_task(envs[0])
     raise InvalidDatasetError(
-        f"{path}: cannot infer the task from x {list(x.shape)} and y {list(y.shape)}; pass it explicitly (--task cartpole-3d)",
-        field="x",
-    )
+        f"{path}: x {list(x.shape)} and y_mean {list(y.shape)} fit {', '.join(envs) or 'no known MuJoCo -v4 environment'}; "
+        "pass the task explicitly (--task walker2d)", field="x")
+
+
+# upstream encoder keys -> distillhub's: conv i of the Nature CNN is upstream key 2i (or convs.2i)
+def _encoder_tensors(raw: dict[str, torch.Tensor], path: Path) -> dict[str, torch.Tensor]:
+    out = {}
+    for key, value in raw.items():
+        stem = key[len("convs."):] if key.startswith("convs.") else key
+        idx, _, kind = stem.partition(".")
+        if not idx.isdigit() or int(idx) % 2 or int(idx) > 4 or kind not in ("weight", "bias"):
+            raise InvalidDatasetError(f"{path}: unexpected encoder key `{key}` (expected 0.weight, 2.bias, convs.4.weight, ...)",
+                                      field=key)
+        out[f"encoder.conv{int(idx) // 2}.{kind}"] = value.float().contiguous()
+    return out
+
+
+ENCODER_SHAPES = {
+    "encoder.conv0.weight": (32, 4, 8, 8), "encoder.conv0.bias": (32,),
+    "encoder.conv1.weight": (64, 32, 4, 4), "encoder.conv1.bias": (64,),
+    "encoder.conv2.weight": (64, 64, 3, 3), "encoder.conv2.bias": (64,),
+}
 
 
 def import_legacy(
@@ -74,44 +137,87 @@ def import_legacy(
     k: int | None = None,
     name: str | None = None,
     source_url: str | None = None,
+    encoder: str | os.PathLike | None = None,
+    encoder_url: str | None = None,
 ) -> Dataset:
-    """Convert an authors' N-D cart-pole file into a :class:`Dataset` (not yet saved).
+    """Convert an authors' file (N-D cart-pole, Atari with an optional encoder file, or MuJoCo
+    ``*_b64_state.ckpt``) into a :class:`Dataset` (not yet saved).
 
-    The task and k are inferred from the tensors unless given; when given they are checked.
-    Provenance (source path, sha256, upstream URL when the file is a known published one) is
-    recorded in the card.
+    The task and k are inferred from the tensors (and, for files recognised by sha256 as the
+    authors' published ones, from their upstream path) unless given; when given they are checked.
+    Provenance (source path, sha256, upstream URL) is recorded in the card.
     """
     path = Path(path)
     raw = safe_torch_load(path)
-    missing = [key for key in ("x", "y", "inner_lr") if key not in raw]
-    if missing:
-        raise InvalidDatasetError(
-            f"{path}: missing tensor(s) {', '.join(missing)} (found {', '.join(sorted(raw)) or 'none'}); "
-            "expected an N-D cart-pole distiller file with x, y and inner_lr",
-            field=missing[0],
-        )
-    x, y, lr = raw["x"].float(), raw["y"].float(), raw["inner_lr"].float().reshape(())
-    task = parse_task(task) if isinstance(task, str) else task
-    task = task or _infer_task(x, y, path)
-    if k is not None and k != x.shape[0]:
-        raise InvalidDatasetError(f"{path}: you said k = {k} but `x` holds {x.shape[0]} instances", field="k")
     digest = sha256_file(path)
     upstream = known_upstream(digest)
+    hint = _game_from_path((upstream or {}).get("path"))
+    task = parse_task(task) if isinstance(task, str) else task
+    extras: dict[str, torch.Tensor] = {}
+    if any(key.startswith("distiller.") for key in raw):
+        need = ("distiller.x", "distiller.y_mean", "distiller.y_logstd", "distiller.inner_lr")
+        missing = [key for key in need if key not in raw]
+        if missing:
+            raise InvalidDatasetError(f"{path}: missing tensor(s) {', '.join(missing)} of a MuJoCo distiller checkpoint",
+                                      field=missing[0])
+        x, y = raw["distiller.x"].float(), raw["distiller.y_mean"].float()
+        lr = raw["distiller.inner_lr"].float().reshape(())
+        extras["y_logstd"] = raw["distiller.y_logstd"].float().reshape(1, -1).contiguous()
+        task = task or _infer_mujoco(x, y, path, hint)
+        family = "mujoco"
+    else:
+        missing = [key for key in ("x", "y", "inner_lr") if key not in raw]
+        if missing:
+            raise InvalidDatasetError(
+                f"{path}: missing tensor(s) {', '.join(missing)} (found {', '.join(sorted(raw)) or 'none'}); "
+                "expected a distiller file with x, y and inner_lr",
+                field=missing[0],
+            )
+        x, y, lr = raw["x"].float(), raw["y"].float(), raw["inner_lr"].float().reshape(())
+        task = task or _infer_task(x, y, path, hint)
+        family = "atari" if len(task.obs_shape) == 3 else "cartpole"
+    if k is not None and k != x.shape[0]:
+        raise InvalidDatasetError(f"{path}: you said k = {k} but `x` holds {x.shape[0]} instances", field="k")
     url = source_url or (upstream or {}).get("url")
     k_ = int(x.shape[0])
+    sources = [{"role": "distiller", "path": upstream["path"] if upstream else path.name, "url": url, "sha256": digest}]
+    level = 0
+    if encoder is not None:
+        if family != "atari":
+            raise InvalidDatasetError(f"{path}: an encoder file only goes with an Atari dataset", field="encoder")
+        enc_path = Path(encoder)
+        enc = _encoder_tensors(safe_torch_load(enc_path), enc_path)
+        for key, value in enc.items():
+            if tuple(value.shape) != ENCODER_SHAPES[key]:
+                raise InvalidDatasetError(f"{enc_path}: `{key}` has shape {list(value.shape)}, expected {list(ENCODER_SHAPES[key])}",
+                                          field=key)
+        level = len(enc) // 2
+        extras.update(enc)
+        enc_digest = sha256_file(enc_path)
+        enc_up = known_upstream(enc_digest)
+        sources.append({"role": "encoder", "path": enc_up["path"] if enc_up else enc_path.name,
+                        "url": encoder_url or (enc_up or {}).get("url"), "sha256": enc_digest})
     provenance = {
         "kind": "converted",
         "algorithm": "ppmo (authors' code)",
-        "source_path": upstream["path"] if upstream else path.name,
+        "source_path": sources[0]["path"],
         "source_url": url,
         "source_sha256": digest,
+        "sources": sources,
         "converted_by": "distillhub import",
     }
+    if family == "mujoco":
+        provenance["obs_normalization"] = "not saved upstream: estimate it by a warm-up before scoring"
+    suffix = f"-l{level}" if level else ""
     ds = Dataset.from_tensors(
         x, y, lr, task,
-        name=name or (f"rl2sl/{task.name}-k{k_}" if upstream else f"{path.stem}"),
+        name=name or (f"rl2sl/{task.name}-k{k_}{suffix}" if upstream else f"{path.stem}"),
         provenance=provenance,
         description="Published by the authors of 'Distilling Reinforcement Learning into Single-Batch Datasets' (ECAI 2025).",
-        tags=[task.name, "rl2sl", "paper"],
+        tags=[task.name, family, "rl2sl", "paper"],
+        learner_spec="nature-cnn (alpha_a)" if family == "atari" else None,
+        extras=extras,
     )
+    if level:
+        ds.card.meta["encoder"] = {"level": level, "architecture": "nature-cnn (alpha_a)", "frozen_at_evaluation": True}
     return ds
