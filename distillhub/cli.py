@@ -123,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_settings_arguments(r, PPOSettings)
 
-    ls = sub.add_parser("list", help="list the datasets bundled with the package")
+    ls = sub.add_parser("list", help="list the datasets bundled with the package",
+                        description="List the datasets bundled with the package: name, task, k and the lambda score "
+                        "recorded in each card.")
     ls.add_argument("--json", action="store_true", help="print JSON")
     return p
 

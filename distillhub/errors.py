@@ -17,6 +17,8 @@ __all__ = [
     "UnsafeFileError",
     "UnknownNameError",
     "InvalidSpecError",
+    "ChecksumError",
+    "SourceUnavailableError",
     "did_you_mean",
 ]
 
@@ -63,6 +65,18 @@ class UnknownNameError(DistillhubError, ValueError):
             f"unknown {kind} `{name}`{did_you_mean(name, candidates)}; known: {', '.join(candidates)}"
         )
         self.name = name
+
+
+class ChecksumError(DistillhubError, ValueError):
+    """A downloaded or cached file whose sha256 is not the one its card promises."""
+
+    def __init__(self, path: str, expected: str, actual: str) -> None:
+        super().__init__(f"checksum mismatch for {path}: expected sha256 {expected}, got {actual}; nothing was cached")
+        self.path, self.expected, self.actual = path, expected, actual
+
+
+class SourceUnavailableError(DistillhubError, ConnectionError):
+    """A source (server, mirror, folder) that cannot be reached or does not hold the file."""
 
 
 class InvalidSpecError(DistillhubError, ValueError):

@@ -61,10 +61,7 @@ CASES = {
     "empty-file": (["import", "{d}/empty.pt", "-o", "{d}/out-empty"], "empty.pt"),
     "bad-option-value": (["eval", "{d}/good.pt", "--agents", "0", "--no-progress"], "--agents"),
 }
-XFAIL = {
-    "empty-file": "BUG: an empty .pt file raises an uncaught IndexError inside torch.load "
-    "(safe_torch_load does not catch it): traceback and exit 1 instead of one error line",
-}
+XFAIL: dict[str, str] = {}
 
 
 FORK_SERVER = r"""
@@ -202,26 +199,17 @@ def test_top_level_help(cli_runs, key):
 SUBCOMMAND_HELP = {
     "eval": "Sample learners from a distribution",
     "table": "Run an experiment definition",
-    "import": "Convert a legacy N-D cart-pole file",
+    "import": "into an artifact folder",
     "distill": "Distil an N-D cart-pole dataset with PPMO",
     "rl": "PPO on N-D cart-pole",
-    "list": "list the datasets bundled",
+    "list": "List the datasets",
 }
 
 
 @pytest.mark.parametrize(
     "cmd",
     [
-        pytest.param(
-            c,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="BUG (minor): the `list` subparser is built with help= only, no description=, "
-                "so `distillhub list --help` prints usage and options but no description",
-            ),
-        )
-        if c == "list"
-        else c
+        c
         for c in sorted(SUBCOMMAND_HELP)
     ],
 )

@@ -386,11 +386,6 @@ _CORRUPT = {
 }
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: safe_torch_load maps torch.load failures on non-zip garbage wrongly: random bytes -> UnsafeFileError "
-    "('would need to execute pickled code'), an empty file -> uncaught IndexError, a text file -> uncaught KeyError",
-)
 @pytest.mark.parametrize("kind", sorted(_CORRUPT))
 def test_corrupt_pt_rejected_as_invalid(tmp_path, kind):
     path = tmp_path / f"{kind}.pt"

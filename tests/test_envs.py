@@ -74,12 +74,6 @@ def test_1d_matches_gymnasium_cartpole_v1_random_actions(seed):
     assert steps < 500  # random actions fail: the failing step (reward 1, terminated) was compared
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: _euler_step computes polemass_length*theta_dot*theta_dot*sin and masspole*cos*cos left to right, "
-    "gymnasium computes polemass_length*np.square(theta_dot)*sin and masspole*np.square(cos): the float64 state "
-    "drifts by 1 ulp within ~6 steps and float32 observations differ after ~150 steps",
-)
 @pytest.mark.parametrize("seed", [3, 11])
 def test_1d_matches_gymnasium_cartpole_v1_exactly_until_truncation(seed):
     ref, ours = make_cartpole_v1(), make(1)

@@ -51,11 +51,6 @@ def test_spec_dict_round_trip(spec):
     assert LearnerSpec.from_dict(json.loads(json.dumps(d))) == spec  # survives a card / JSON file
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: LearnerSpec.__str__ formats gain/out_gain with `:g` (6 significant digits), "
-    "so mlp(gain=sqrt(2)) prints gain=1.41421 and does not round-trip",
-)
 @pytest.mark.parametrize("spec", [LearnerSpec(gain=math.sqrt(2.0)), LearnerSpec(out_gain=1 / 3)], ids=str)
 def test_spec_string_round_trip_full_precision(spec):
     assert LearnerSpec.parse(str(spec)) == spec
@@ -98,7 +93,6 @@ def test_malformed_spec_dict_raises(d):
         LearnerSpec.from_dict(d)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: LearnerSpec accepts a non-finite gain or out_gain (mlp(gain=nan), mlp(out_gain=inf)), giving NaN/Inf weights")
 @pytest.mark.parametrize("text", ["mlp(gain=nan)", "mlp(out_gain=inf)"])
 def test_non_finite_gain_rejected(text):
     with pytest.raises(InvalidSpecError):

@@ -56,9 +56,10 @@ def _euler_step(x, x_dot, theta, theta_dot, force, cos, sin, p: CartPolePhysics 
     """One explicit Euler step, written once for numpy scalars/arrays and torch tensors alike."""
     costheta = cos(theta)
     sintheta = sin(theta)
-    temp = (force + p.polemass_length * theta_dot * theta_dot * sintheta) / p.total_mass
+    # the grouping (x * x) mirrors gymnasium's np.square(x), so float64 results agree to the last bit
+    temp = (force + p.polemass_length * (theta_dot * theta_dot) * sintheta) / p.total_mass
     thetaacc = (p.gravity * sintheta - costheta * temp) / (
-        p.length * (4.0 / 3.0 - p.masspole * costheta * costheta / p.total_mass)
+        p.length * (4.0 / 3.0 - p.masspole * (costheta * costheta) / p.total_mass)
     )
     xacc = temp - p.polemass_length * thetaacc * costheta / p.total_mass
     return (

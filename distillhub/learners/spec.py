@@ -43,14 +43,18 @@ class LearnerSpec:
     def __post_init__(self) -> None:
         if self.family != "mlp":
             raise InvalidSpecError(f"unknown learner family `{self.family}`; known: mlp")
-        if not isinstance(self.L, int) or self.L < 0:
+        if not isinstance(self.L, int) or isinstance(self.L, bool) or self.L < 0:
             raise InvalidSpecError(f"learner depth L must be an integer >= 0, got {self.L!r}")
-        if not isinstance(self.h, int) or self.h < 1:
+        if not isinstance(self.h, int) or isinstance(self.h, bool) or self.h < 1:
             raise InvalidSpecError(f"learner width h must be an integer >= 1, got {self.h!r}")
         if self.act not in ACTIVATIONS:
             raise InvalidSpecError(f"unknown activation `{self.act}`; known: {', '.join(ACTIVATIONS)}")
         if self.init not in INITS:
             raise InvalidSpecError(f"unknown initialisation `{self.init}`; known: {', '.join(INITS)}")
+        for key in ("gain", "out_gain"):
+            value = getattr(self, key)
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InvalidSpecError(f"learner {key} must be a finite positive number, got {value!r}")
 
     def layer_gains(self) -> list[float]:
         """The init gain of each of the ``L + 1`` layers."""
@@ -68,9 +72,9 @@ class LearnerSpec:
     def __str__(self) -> str:
         parts = [f"L={self.L}", f"h={self.h}", f"act={self.act}", f"init={self.init}"]
         if self.gain is not None:
-            parts.append(f"gain={self.gain:g}")
+            parts.append(f"gain={float(self.gain)!r}")
         if self.out_gain != OUTPUT_GAIN:
-            parts.append(f"out_gain={self.out_gain:g}")
+            parts.append(f"out_gain={float(self.out_gain)!r}")
         return f"{self.family}({','.join(parts)})"
 
     def to_dict(self) -> dict[str, Any]:
@@ -91,7 +95,9 @@ class LearnerSpec:
             raise InvalidSpecError(f"malformed learner spec `{text}`: expected e.g. `mlp(L=2,h=64,act=tanh)`")
         kwargs: dict[str, Any] = {"family": m.group(1)}
         body = m.group(2).strip()
-        for item in filter(None, (p.strip() for p in body.split(","))) if body else []:
+        for item in (p.strip() for p in body.split(",")) if body else []:
+            if not item:
+                raise InvalidSpecError(f"malformed learner spec `{text}`: empty field between commas")
             key, sep, value = item.partition("=")
             key, value = key.strip(), value.strip()
             if not sep or not value:

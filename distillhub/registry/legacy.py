@@ -45,14 +45,19 @@ def safe_torch_load(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
+        if "global" not in str(exc).lower():  # not a refused import, just bytes that do not unpickle
+            raise InvalidDatasetError(f"{path}: not a readable torch file (corrupt or not a torch.save archive)",
+                                      field="file") from None
         first = str(exc).strip().splitlines()
         detail = next((line for line in first if "GLOBAL" in line or "Unsupported" in line), first[0] if first else "")
         raise UnsafeFileError(
             f"{path}: refusing to load, the file would need to execute pickled code ({detail.strip()[:160]}); "
             "only plain tensor dicts are accepted"
         ) from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise InvalidDatasetError(f"{path}: not a readable torch file ({str(exc).splitlines()[0][:160]})", field="file") from None
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError, IndexError, KeyError, TypeError,
+            AttributeError) as exc:
+        detail = (str(exc).splitlines() or [exc.__class__.__name__])[0][:160]
+        raise InvalidDatasetError(f"{path}: not a readable torch file ({detail})", field="file") from None
     flat: dict[str, torch.Tensor] = {}
 
     def walk(prefix: str, node) -> None:
