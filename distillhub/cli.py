@@ -78,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0, help="seed of learner inits and episodes (default: 0)")
     e.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     e.add_argument("--random-agent", action="store_true", help="add the uniform random agent as a row per dataset")
+    e.add_argument("--mirror", metavar="DIR", help="mirror folder for registered datasets not yet cached")
     output_args(e)
 
     t = sub.add_parser("table", help="run an experiment definition from eval/ and write its table",
@@ -123,10 +124,54 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_settings_arguments(r, PPOSettings)
 
-    ls = sub.add_parser("list", help="list the datasets bundled with the package",
-                        description="List the datasets bundled with the package: name, task, k and the lambda score "
-                        "recorded in each card.")
+    ls = sub.add_parser("list", help="list the registered datasets",
+                        description="List the datasets of the registry index (cards/): ours (distillhub/...) and the "
+                        "paper authors' (rl2sl/...), with task, k, encoder level, source, whether cached, and the "
+                        "lambda score recorded in the card.")
+    ls.add_argument("--task", help="only this task, e.g. cartpole-3d or centipede")
+    ls.add_argument("--k", type=_positive, help="only datasets with k instances")
+    ls.add_argument("--namespace", choices=["distillhub", "rl2sl"], help="only this namespace")
+    ls.add_argument("--tag", help="only datasets carrying this tag (e.g. atari, mujoco, paper)")
     ls.add_argument("--json", action="store_true", help="print JSON")
+
+    se = sub.add_parser("search", help="search the registry by text",
+                        description="Find registered datasets whose name, task, description or tags contain TEXT.")
+    se.add_argument("text", metavar="TEXT")
+    se.add_argument("--json", action="store_true", help="print JSON")
+
+    sh = sub.add_parser("show", help="show a dataset's card",
+                        description="Print a registered dataset's card: metadata (task, k, learner, provenance, "
+                        "source and sha256) and its Markdown body.")
+    sh.add_argument("name", metavar="NAME", help="e.g. centipede-k10 or rl2sl/cartpole-3d-k4")
+    sh.add_argument("--json", action="store_true", help="print the card's metadata as JSON")
+
+    pl = sub.add_parser("pull", help="download, verify, convert and cache datasets",
+                        description="Resolve NAME (ours first, then the paper's; NAME@version pins), download the "
+                        "bytes (or take them from --mirror), verify their sha256, convert legacy files safely, and "
+                        "store the artifact atomically in the cache (DISTILLHUB_CACHE). A cached pinned name makes no "
+                        "network request. Also takes hf://org/repo@revision.")
+    pl.add_argument("names", nargs="+", metavar="NAME")
+    pl.add_argument("--mirror", metavar="DIR", help="local folder mirroring upstream URLs (or DISTILLHUB_MIRROR)")
+    pl.add_argument("--force", action="store_true", help="download again even if cached")
+    pl.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    ve = sub.add_parser("verify", help="re-hash cached datasets",
+                        description="Re-hash the cached copies (all, or those named) against their cards' sha256. "
+                        "Exit code 1 if any differs.")
+    ve.add_argument("names", nargs="*", metavar="NAME")
+
+    rm = sub.add_parser("rm", help="remove a dataset from the cache",
+                        description="Delete the cached revisions of NAME (or only NAME@revision).")
+    rm.add_argument("name", metavar="NAME")
+
+    pu = sub.add_parser("push", help="publish a dataset folder to a Hugging Face dataset repo",
+                        description="Upload an artifact folder (dataset.safetensors + README.md card) to a Hugging "
+                        "Face dataset repo, creating it if needed, and print the pinned revision to pull it by. "
+                        "HF_ENDPOINT selects the server, HF_TOKEN (or --token) authenticates.")
+    pu.add_argument("path", metavar="PATH", help="artifact folder, e.g. distillhub/data/cartpole-2d-k3")
+    pu.add_argument("--to", required=True, metavar="hf://ORG/REPO")
+    pu.add_argument("--token", help="Hugging Face token (default: HF_TOKEN or the saved login)")
+    pu.add_argument("--message", help="commit message")
     return p
 
 
@@ -147,7 +192,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.arch_grid:
         grid = parse_arch_grid(args.arch_grid)
         base = LearnerSpec(act=args.act)
-        datasets = [load_dataset(d) for d in args.datasets]
+        datasets = [load_dataset(d, mirror=args.mirror) for d in args.datasets]
         frames = [evaluate_arch_grid(ds, grid, base=base, paper_rows=args.paper_rows, n_learners=args.agents,
                                      n_episodes=args.episodes, seed=args.seed, device=args.device, progress=progress)
                   for ds in datasets]
@@ -164,7 +209,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if not names:
             raise InvalidSpecError("--dist is empty; name at least one distribution, e.g. --dist lambda")
         dists = [get_distribution(n) for n in names]  # fail on a bad name before loading or running anything
-        datasets = [load_dataset(d) for d in args.datasets]
+        datasets = [load_dataset(d, mirror=args.mirror) for d in args.datasets]
         long = evaluate_table(datasets, dists, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
                               device=args.device, random_agent=args.random_agent, progress=progress)
         wide = None
@@ -237,28 +282,99 @@ def cmd_rl(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_frame(df, as_json: bool, empty: str) -> None:
+    if as_json:
+        print(df.to_json(orient="records", indent=2))
+    else:
+        print(df.to_string(index=False) if len(df) else empty)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
+    from distillhub.registry.hub import list_datasets
+
+    df = list_datasets(task=args.task, k=args.k, namespace=args.namespace, tag=args.tag)
+    _print_frame(df.drop(columns=["tags"]) if not args.json else df, args.json, "no dataset matches")
+    return 0
+
+
+def cmd_search(args: argparse.Namespace) -> int:
+    from distillhub.registry.hub import search
+
+    df = search(args.text)
+    _print_frame(df, args.json, f"no dataset matches `{args.text}`")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
     import json
 
-    from distillhub.registry import bundled_names, load_dataset
+    import yaml
 
-    rows = []
-    for name in bundled_names():
-        ds = load_dataset(name)
-        res = next((r for r in ds.card.meta.get("results", []) if r["distribution"] == "lambda"), None)
-        rows.append({"name": f"distillhub/{name}", "task": ds.task.name, "k": ds.k,
-                     "lambda": f"{res['mean']:.1f} ± {res['std']:.1f}" if res else ""})
+    from distillhub.registry.hub import show
+
+    info = show(args.name)
     if args.json:
-        print(json.dumps(rows, indent=2))
-    else:
-        import pandas as pd
+        print(json.dumps({**info["meta"], "cached_path": info["cached_path"]}, indent=2, default=str))
+        return 0
+    m = info["meta"]
+    src = m["source"]
+    print(f"{m['name']}  (version {m['version']}, {m['license']})")
+    print(f"task: {m['task']['env_id']} {m['task'].get('env_kwargs') or ''}  obs {m['task']['observation_shape']}  "
+          f"actions {m['task']['action_space']}")
+    print(f"k = {m['k']} (k_min {m['k_min']}), encoder level {m['encoder'].get('level', 0)}, "
+          f"inner lr {m['inner_optimizer']['lr']:.4g}, learner {m['learner'].get('distribution')}")
+    print(f"source: {src['kind']}  sha256 {m['sha256']}")
+    for f in src.get("files") or []:
+        print(f"  {f['role']}: {f['url']}\n    sha256 {f['sha256']}")
+    print(f"cached: {info['cached_path'] or 'no (distillhub pull ' + m['name'] + ')'}")
+    print("provenance:\n  " + yaml.safe_dump(m["provenance"], sort_keys=False, width=100).replace("\n", "\n  ").rstrip())
+    print()
+    print(info["body"].rstrip())
+    return 0
 
-        print(pd.DataFrame(rows).to_string(index=False) if rows else "no bundled datasets")
+
+def cmd_pull(args: argparse.Namespace) -> int:
+    from distillhub.registry.hub import pull
+
+    for name in args.names:
+        ds = pull(name, mirror=args.mirror, progress=not args.no_progress, force=args.force)
+        print(f"{name}: {ds.name} ({ds.task.name}, k = {ds.k}) in {ds.path}  sha256 {ds.card.meta.get('sha256', '')[:16]}…")
+    return 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from distillhub.registry.hub import verify
+
+    df = verify(args.names or None)
+    if not len(df):
+        print("nothing cached")
+        return 0
+    for r in df.itertuples():
+        status = "ok" if r.ok else f"MISMATCH: expected {r.expected}, got {r.actual}"
+        print(f"{r.name}@{r.revision}: {status}")
+    return 0 if bool(df["ok"].all()) else 1
+
+
+def cmd_rm(args: argparse.Namespace) -> int:
+    from distillhub.registry.hub import remove
+
+    for p in remove(args.name):
+        print(f"removed {p}")
+    return 0
+
+
+def cmd_push(args: argparse.Namespace) -> int:
+    from distillhub.registry.hub import push
+
+    repo, rev = push(args.path, args.to, token=args.token, message=args.message)
+    print(f"pushed {args.path} to hf://{repo} at revision {rev}")
+    print(f"pull it with: distillhub pull hf://{repo}@{rev}")
     return 0
 
 
 COMMANDS = {"eval": cmd_eval, "table": cmd_table, "import": cmd_import, "distill": cmd_distill, "rl": cmd_rl,
-            "list": cmd_list}
+            "list": cmd_list, "search": cmd_search, "show": cmd_show, "pull": cmd_pull, "verify": cmd_verify,
+            "rm": cmd_rm, "push": cmd_push}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,9 +35,11 @@ def bundled_path(name: str) -> Path | None:
     return path if (path / "dataset.safetensors").is_file() else None
 
 
-def load_dataset(name_or_path: str | os.PathLike) -> Dataset:
-    """Load a dataset from a bundled name (``cartpole-2d-k3``), an artifact folder, or an authors'
-    legacy ``.pt`` file (converted in memory, safely)."""
+def load_dataset(name_or_path: str | os.PathLike, *, mirror: str | os.PathLike | None = None,
+                 progress: bool = False) -> Dataset:
+    """Load a dataset from a bundled name (``cartpole-2d-k3``), a registered name (pulled into the
+    cache on first use), ``hf://org/repo@rev``, an artifact folder, or an authors' legacy ``.pt``
+    file (converted in memory, safely)."""
     text = str(name_or_path)
     path = Path(text).expanduser()
     if path.is_dir():
@@ -54,12 +56,27 @@ def load_dataset(name_or_path: str | os.PathLike) -> Dataset:
     bundled = bundled_path(text)
     if bundled is not None:
         return Dataset.load(bundled)
+    if text.startswith("hf://"):
+        from distillhub.registry.hub import pull
+
+        return pull(text, mirror=mirror, progress=progress)
+    from distillhub.registry.index import load_index, parse_ref, resolve
+
+    index = load_index()
+    ref, _ = parse_ref(text)
+    if ref in index or any(f"{ns}/{ref}" in index for ns in ("distillhub", "rl2sl")):
+        from distillhub.registry.hub import pull
+
+        resolve(ref, index)
+        return pull(text, mirror=mirror, progress=progress)  # a cached entry is used without any network
     looks_like_path = os.sep in text and not text.startswith(NAMESPACE + "/") or text.endswith(LEGACY_SUFFIXES)
     if looks_like_path:
         raise DatasetNotFoundError(f"no such file or folder: {text}", name=text)
-    names = bundled_names()
+    from distillhub.registry.index import load_index
+
+    names = bundled_names() + sorted(load_index())
     raise DatasetNotFoundError(
-        f"unknown dataset `{text}`{did_you_mean(text, names)}; bundled: {', '.join(names) or 'none'} "
+        f"unknown dataset `{text}`{did_you_mean(text, names)}; `distillhub list` shows the registered ones "
         "(or pass an artifact folder or a .pt file)",
         name=text,
     )

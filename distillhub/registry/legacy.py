@@ -221,6 +221,7 @@ def import_legacy(
         description="Published by the authors of 'Distilling Reinforcement Learning into Single-Batch Datasets' (ECAI 2025).",
         tags=[task.name, family, "rl2sl", "paper"],
         learner_spec="nature-cnn (alpha_a)" if family == "atari" else None,
+        distribution={"atari": "alpha_a", "mujoco": "lambda-gaussian"}.get(family, "lambda"),
         extras=extras,
     )
     if level:

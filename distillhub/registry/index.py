@@ -1,0 +1,146 @@
+"""The index: one card per registered dataset in ``cards/<namespace>/<name>.md``.
+
+An index card is a dataset card (same schema as an artifact's README.md) plus a ``source``
+mapping saying where the bytes live and their sha256. Names are namespaced: ``distillhub/...``
+for the project's own datasets, ``rl2sl/...`` for the paper authors'. An unqualified name
+resolves to ours first, then to the paper's.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from distillhub.card import Card, parse_card, validate_card
+from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, did_you_mean
+
+__all__ = ["IndexEntry", "index_dir", "load_index", "resolve", "parse_ref", "NAMESPACES", "SOURCE_KINDS"]
+
+NAMESPACES = ("distillhub", "rl2sl")  # resolution order of unqualified names
+SOURCE_KINDS = ("bundled", "folder", "https", "hf", "legacy")
+_SHA = re.compile(r"^[0-9a-f]{64}$")
+_REV = re.compile(r"^[0-9a-f]{40}$")
+
+
+@dataclass(frozen=True)
+class IndexEntry:
+    name: str  # namespace/name
+    card: Card
+    path: Path
+
+    @property
+    def source(self) -> dict[str, Any]:
+        return self.card.meta["source"]
+
+    @property
+    def version(self) -> str:
+        return str(self.card.meta["version"])
+
+    @property
+    def revision(self) -> str:
+        """The pinned revision: the commit for an hf source, else the card's version."""
+        src = self.source
+        return str(src.get("revision") or self.version)
+
+
+def index_dir() -> Path:
+    """``DISTILLHUB_INDEX``, else the project's ``cards/``, else the copy installed under ``share/``."""
+    env = os.environ.get("DISTILLHUB_INDEX")
+    if env:
+        return Path(env).expanduser()
+    here = Path(__file__).resolve().parents[2] / "cards"
+    if here.is_dir():
+        return here
+    return Path(sys.prefix) / "share" / "distillhub" / "cards"
+
+
+def validate_source(src: Any, where: str) -> None:
+    if not isinstance(src, dict):
+        raise InvalidDatasetError(f"{where}: field `source` must be a mapping", field="source")
+    kind = src.get("kind")
+    if kind not in SOURCE_KINDS:
+        raise InvalidDatasetError(f"{where}: field `source.kind` must be one of {', '.join(SOURCE_KINDS)}, got {kind!r}",
+                                  field="source.kind")
+    need = {"bundled": ["path"], "folder": ["path"], "https": ["files"], "hf": ["repo", "revision"], "legacy": ["files"]}[kind]
+    for key in need:
+        if key not in src:
+            raise InvalidDatasetError(f"{where}: missing required field `source.{key}`", field=f"source.{key}")
+    if kind == "hf" and not _REV.match(str(src["revision"])):
+        raise InvalidDatasetError(f"{where}: field `source.revision` must pin a 40-hex commit", field="source.revision")
+    for i, f in enumerate(src.get("files") or []):
+        for key in ("role", "url", "sha256"):
+            if key not in f:
+                raise InvalidDatasetError(f"{where}: missing required field `source.files[{i}].{key}`",
+                                          field=f"source.files[{i}].{key}")
+        if not _SHA.match(str(f["sha256"])):
+            raise InvalidDatasetError(f"{where}: field `source.files[{i}].sha256` is not a sha256 hex digest",
+                                      field=f"source.files[{i}].sha256")
+
+
+def read_index_card(path: Path, root: Path | None = None) -> IndexEntry:
+    where = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidDatasetError(f"{where}: unreadable card ({exc.__class__.__name__})", field="<file>") from None
+    card = parse_card(text, source=where)
+    validate_card(card.meta, source=where)
+    if "sha256" not in card.meta or not _SHA.match(str(card.meta["sha256"])):
+        raise InvalidDatasetError(f"{where}: field `sha256` (of dataset.safetensors) is required in an index card",
+                                  field="sha256")
+    validate_source(card.meta.get("source"), where)
+    name = card.meta["name"]
+    if root is not None:
+        expected = path.relative_to(root).with_suffix("").as_posix()
+        if name != expected:
+            raise InvalidDatasetError(f"{where}: field `name` is {name!r} but the card's path says {expected!r}", field="name")
+    return IndexEntry(name, card, path)
+
+
+@lru_cache(maxsize=4)
+def _load(root: str, stamp: float) -> dict[str, IndexEntry]:
+    base = Path(root)
+    entries = {}
+    for path in sorted(base.glob("*/*.md")):
+        entry = read_index_card(path, base)
+        entries[entry.name] = entry
+    return entries
+
+
+def load_index(root: Path | None = None) -> dict[str, IndexEntry]:
+    """Every card of the index, by qualified name."""
+    root = root or index_dir()
+    if not root.is_dir():
+        return {}
+    stamp = max((p.stat().st_mtime for p in root.glob("*/*.md")), default=0.0)
+    return dict(_load(str(root), stamp))
+
+
+def parse_ref(ref: str) -> tuple[str, str | None]:
+    """``name@rev`` -> (name, rev); ``hf://org/repo@rev`` keeps its scheme."""
+    body = ref
+    if "@" in body:
+        body, _, rev = body.rpartition("@")
+        return body, rev or None
+    return body, None
+
+
+def resolve(name: str, index: dict[str, IndexEntry] | None = None) -> IndexEntry:
+    """The entry of a qualified or unqualified name (ours first, then the paper's)."""
+    index = load_index() if index is None else index
+    if name in index:
+        return index[name]
+    if "/" not in name:
+        for ns in NAMESPACES:
+            if f"{ns}/{name}" in index:
+                return index[f"{ns}/{name}"]
+    candidates = list(index) + sorted({n.split("/", 1)[1] for n in index})
+    raise DatasetNotFoundError(
+        f"unknown dataset `{name}`{did_you_mean(name, candidates)}; `distillhub list` shows the registered ones",
+        name=name,
+    )
