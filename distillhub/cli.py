@@ -284,7 +284,9 @@ def cmd_rl(args: argparse.Namespace) -> int:
 
 def _print_frame(df, as_json: bool, empty: str) -> None:
     if as_json:
-        print(df.to_json(orient="records", indent=2))
+        import json
+
+        print(json.dumps(json.loads(df.to_json(orient="records")), indent=2))
     else:
         print(df.to_string(index=False) if len(df) else empty)
 

@@ -24,3 +24,14 @@ def cartpole2d_k3(reference_dir: Path):
     from distillhub.registry.legacy import import_legacy
 
     return import_legacy(reference_dir / CARTPOLE_2D_K3)
+
+
+@pytest.fixture(autouse=True)
+def isolated_cache(tmp_path_factory, monkeypatch) -> Path:
+    """Every test gets its own empty dataset cache; no mirror or offline switch leaks in from the shell."""
+    cache = tmp_path_factory.mktemp("distillhub-cache")
+    monkeypatch.setenv("DISTILLHUB_CACHE", str(cache))
+    for var in ("DISTILLHUB_MIRROR", "DISTILLHUB_OFFLINE", "HF_HUB_OFFLINE", "DISTILLHUB_INDEX"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("HF_HUB_DISABLE_TELEMETRY", "1")
+    return cache

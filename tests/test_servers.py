@@ -22,7 +22,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.servers import FileServer, HubServer, git_blob_oid
+try:  # `pytest` puts tests/ on sys.path (no tests/__init__.py); `python -m pytest` also puts the project root there
+    from servers import FileServer, HubServer, git_blob_oid
+except ImportError:  # pragma: no cover - e.g. --import-mode=importlib
+    from tests.servers import FileServer, HubServer, git_blob_oid
 
 hf = pytest.importorskip("huggingface_hub")
 from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download  # noqa: E402

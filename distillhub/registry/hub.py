@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from distillhub.card import parse_card, render_card
+from distillhub.card import parse_card
 from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset, sha256_file
 from distillhub.errors import ChecksumError, DatasetNotFoundError, DistillhubError, InvalidDatasetError
 from distillhub.registry import cache
@@ -259,7 +259,7 @@ def push(path: str | os.PathLike, to: str, *, token: str | None = None, message:
     api = HfApi(endpoint=hf_endpoint(), token=token)
     with cache.staging() as tmp:  # upload exactly the artifact's two files
         shutil.copy(folder / TENSORS_FILE, tmp / TENSORS_FILE)
-        (tmp / CARD_FILE).write_text(render_card(ds.card), encoding="utf-8")
+        shutil.copy(folder / CARD_FILE, tmp / CARD_FILE)
         try:
             api.create_repo(repo_id=repo, repo_type="dataset", exist_ok=True, private=private)
             info = api.upload_folder(folder_path=str(tmp), repo_id=repo, repo_type="dataset",

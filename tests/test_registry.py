@@ -1,0 +1,174 @@
+"""The registry: index contract, pull through mirrors and a real HTTP server, cache, verify, rm."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from distillhub.card import parse_card, render_card
+from distillhub.dataset import Dataset, sha256_file
+from distillhub.errors import ChecksumError, DatasetNotFoundError, InvalidDatasetError, SourceUnavailableError
+from distillhub.registry import bundled_path, load_dataset
+from distillhub.registry.hub import list_datasets, pull, remove, search, show, verify
+from distillhub.registry.index import index_dir, load_index, read_index_card, resolve
+
+ROOT = Path(__file__).resolve().parents[1]
+CARDS = sorted((ROOT / "cards").glob("*/*.md"))
+
+
+def _cli(*args, env=None, check=True):
+    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT, env={**os.environ, **(env or {})})
+    if check:
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc
+
+
+# ------------------------------------------------------------------------------------------ contract
+@pytest.mark.parametrize("path", CARDS, ids=lambda p: p.relative_to(ROOT / "cards").as_posix())
+def test_every_index_card_loads_and_validates(path, reference_dir):
+    entry = read_index_card(path, ROOT / "cards")
+    meta = entry.card.meta
+    assert entry.name == path.relative_to(ROOT / "cards").with_suffix("").as_posix()
+    assert entry.name.split("/")[0] in ("distillhub", "rl2sl")
+    src = meta["source"]
+    if src["kind"] == "bundled":
+        artifact = bundled_path(src["path"])
+        assert artifact is not None and sha256_file(artifact / "dataset.safetensors") == meta["sha256"]
+    if src["kind"] == "legacy":
+        manifest = {r["upstream_url"]: r for r in csv.DictReader(open(reference_dir / "MANIFEST.tsv"), delimiter="\t")}
+        for f in src["files"]:
+            assert f["url"] in manifest and manifest[f["url"]]["sha256"] == f["sha256"]
+
+
+def test_index_registers_what_the_issue_lists():
+    names = set(load_index())
+    for n in ["rl2sl/cartpole-3d-k4", "rl2sl/cartpole-3d-k512", "rl2sl/centipede-k10", "rl2sl/centipede-k10-l2",
+              "rl2sl/spaceinvaders-k4-l3", "rl2sl/hopper-k64", "distillhub/cartpole-2d-k3"]:
+        assert n in names
+    assert sum(n.startswith("rl2sl/cartpole") for n in names) == 10
+    assert sum(n.endswith("-k64") for n in names) == 8
+
+
+def test_unqualified_names_resolve_ours_first():
+    assert resolve("cartpole-2d-k3").name == "distillhub/cartpole-2d-k3"
+    assert resolve("centipede-k10").name == "rl2sl/centipede-k10"
+    with pytest.raises(DatasetNotFoundError, match="did you mean `centipede-k10`"):
+        resolve("centipede-k01")
+
+
+def test_malformed_card_names_the_field(tmp_path):
+    good = (ROOT / "cards/rl2sl/cartpole-3d-k4.md").read_text()
+    card = parse_card(good)
+    (tmp_path / "rl2sl").mkdir()
+    for field, breaker in [("source.kind", lambda m: m["source"].update(kind="ftp")),
+                           ("source.files[0].sha256", lambda m: m["source"]["files"][0].update(sha256="abc")),
+                           ("k", lambda m: m.update(k="four")),
+                           ("task", lambda m: m.pop("task"))]:
+        bad = card.copy()
+        breaker(bad.meta)
+        p = tmp_path / "rl2sl/cartpole-3d-k4.md"
+        p.write_text(render_card(bad))
+        with pytest.raises(InvalidDatasetError) as info:
+            read_index_card(p, tmp_path)
+        assert info.value.field == field and f"`{field}`" in str(info.value)
+
+
+# ------------------------------------------------------------------------------------------ pull via mirror
+def test_pull_centipede_through_the_mirror_converts_and_caches(reference_dir, isolated_cache):
+    ds = pull("centipede-k10", mirror=reference_dir, progress=False)
+    assert ds.name == "rl2sl/centipede-k10" and ds.k == 10 and tuple(ds.x.shape) == (10, 4, 84, 84)
+    assert ds.path.is_relative_to(isolated_cache)
+    conv = ds.card.meta["provenance"]["conversion"]
+    assert conv["loader"] == "torch.load(weights_only=True)" and conv["from"][0]["sha256"].startswith("30361e27")
+    assert list_datasets(namespace="rl2sl", task="centipede", k=10).set_index("name").loc["rl2sl/centipede-k10", "cached"]
+    # a second pull is served from the cache: no mirror needed, none consulted
+    again = pull("rl2sl/centipede-k10@1.0.0", mirror=None, progress=False)
+    assert again.path == ds.path
+    assert verify()["ok"].all()
+
+
+def test_pull_encoder_level_dataset(reference_dir):
+    ds = pull("rl2sl/centipede-k10-l2", mirror=reference_dir, progress=False)
+    assert ds.card.meta["encoder"]["level"] == 2
+    assert sorted(ds.extras) == ["encoder.conv0.bias", "encoder.conv0.weight", "encoder.conv1.bias", "encoder.conv1.weight"]
+
+
+def test_tampered_mirror_is_refused_with_both_hashes_and_a_clean_cache(reference_dir, tmp_path, isolated_cache):
+    mirror = tmp_path / "mirror"
+    shutil.copytree(reference_dir / "ND_cartpole", mirror / "ND_cartpole")
+    target = mirror / "ND_cartpole/distiller_sd_3dcp_b4.pt"
+    data = bytearray(target.read_bytes())
+    data[-20] ^= 0xFF
+    target.write_bytes(bytes(data))
+    expected = read_index_card(ROOT / "cards/rl2sl/cartpole-3d-k4.md").source["files"][0]["sha256"]
+    with pytest.raises(ChecksumError) as info:
+        pull("rl2sl/cartpole-3d-k4", mirror=mirror, progress=False)
+    assert info.value.expected == expected and info.value.actual == sha256_file(target)
+    assert expected in str(info.value) and info.value.actual in str(info.value)
+    leftovers = [p for p in isolated_cache.rglob("*") if p.is_file()]
+    assert leftovers == []
+    proc = _cli("pull", "rl2sl/cartpole-3d-k4", "--mirror", str(mirror), "--no-progress", check=False)
+    assert proc.returncode == 2 and expected in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_offline_list_show_pull_eval_of_cached_names(reference_dir):
+    _cli("pull", "rl2sl/cartpole-3d-k4", "--mirror", str(reference_dir), "--no-progress")
+    env = {"HF_HUB_OFFLINE": "1", "DISTILLHUB_OFFLINE": "1"}
+    assert "rl2sl/cartpole-3d-k4" in _cli("list", "--json", env=env).stdout
+    assert "sha256" in _cli("show", "cartpole-3d-k4", env=env).stdout
+    _cli("pull", "rl2sl/cartpole-3d-k4", "--no-progress", env=env)
+    out = _cli("eval", "rl2sl/cartpole-3d-k4", "--agents", "3", "--episodes", "2", "--no-progress", env=env).stdout
+    assert "rl2sl/cartpole-3d-k4" in out
+    # and a name that is not cached fails in one line
+    proc = _cli("pull", "rl2sl/cartpole-4d-k5", "--no-progress", env=env, check=False)
+    assert proc.returncode == 2 and "offline" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_pull_then_eval_by_name_cli(reference_dir):
+    _cli("pull", "rl2sl/cartpole-3d-k4", "--mirror", str(reference_dir), "--no-progress")
+    out = _cli("eval", "rl2sl/cartpole-3d-k4", "--agents", "20", "--episodes", "10", "--format", "json", "--no-progress").stdout
+    row = json.loads(out)[0]
+    assert row["dataset"] == "rl2sl/cartpole-3d-k4" and row["n_learners"] == 20 and row["mean"] > 100
+
+
+def test_search_show_rm_verify(reference_dir, isolated_cache):
+    assert set(search("centipede")["name"]) == {"rl2sl/centipede-k10", "rl2sl/centipede-k10-l1",
+                                                "rl2sl/centipede-k10-l2", "rl2sl/centipede-k10-l3"}
+    assert show("hopper-k64")["meta"]["task"]["env_id"] == "Hopper-v4"
+    ds = pull("rl2sl/cartpole-1d-k2", mirror=reference_dir, progress=False)
+    # corrupt the cached copy: verify reports it
+    p = ds.path / "dataset.safetensors"
+    p.write_bytes(p.read_bytes()[:-1] + b"\x00")
+    report = verify(["cartpole-1d-k2"])
+    assert not report["ok"].iloc[0]
+    assert remove("rl2sl/cartpole-1d-k2") and not ds.path.exists()
+    with pytest.raises(DatasetNotFoundError, match="not cached"):
+        remove("rl2sl/cartpole-1d-k2")
+
+
+def test_mirror_without_the_file_and_unknown_names_fail_clearly(tmp_path):
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SourceUnavailableError, match="holds no copy"):
+        pull("rl2sl/cartpole-3d-k4", mirror=tmp_path / "empty", progress=False)
+    proc = _cli("pull", "centipede-k1O", "--no-progress", check=False)
+    assert proc.returncode == 2 and "did you mean" in proc.stderr
+    proc = _cli("show", "rl2sl/nothing-here", check=False)
+    assert proc.returncode == 2 and "unknown dataset" in proc.stderr
+
+
+def test_load_dataset_pulls_registered_names_on_first_use(reference_dir, monkeypatch):
+    monkeypatch.setenv("DISTILLHUB_MIRROR", str(reference_dir))
+    ds = load_dataset("rl2sl/cartpole-2d-k3")
+    assert ds.k == 3 and ds.path is not None
+    monkeypatch.delenv("DISTILLHUB_MIRROR")
+    assert load_dataset("cartpole-2d-k3").name == "cartpole-2d-k3"  # ours, bundled
+    assert index_dir() == ROOT / "cards"
