@@ -22,8 +22,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", type=Path)
     ap.add_argument("--dists", default="", help="comma-separated extra distributions to evaluate (100 x 100, seed 0)")
+    ap.add_argument("--reeval", action="store_true", help="drop the run's results and evaluate everything again")
     args = ap.parse_args()
-    ds = Dataset.load(args.run / "dataset")
+    src = args.run / "dataset" if (args.run / "dataset").is_dir() else args.run
+    ds = Dataset.load(src)
+    if args.reeval:
+        dists = [r["distribution"] for r in ds.card.meta.get("results", [])] + args.dists.split(",")
+        ds.card.meta["results"] = []
+        args.dists = ",".join(dict.fromkeys(d for d in dists if d))
     done = {r["distribution"] for r in ds.card.meta.get("results", [])}
     for dist in filter(None, args.dists.split(",")):
         if dist not in done:
@@ -33,7 +39,8 @@ def main() -> None:
     curves = ROOT / "eval/distillation" / ds.name
     curves.mkdir(parents=True, exist_ok=True)
     for f in ("curves.csv", "curves.png"):
-        shutil.copy(args.run / f, curves / f)
+        if (args.run / f).exists():
+            shutil.copy(args.run / f, curves / f)
     for r in ds.card.meta["results"]:
         print(f"{ds.name} {r['distribution']}: {r['mean']:.1f} ± {r['std']:.1f}")
 

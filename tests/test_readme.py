@@ -11,50 +11,56 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 BLOCKS = re.findall(r"```bash\n(.*?)```", README, flags=re.S)
+LONG = ("table", "distill", "rl")  # minutes-long jobs: tested through the same CLI with tiny budgets elsewhere
 
 
-def _commands():
+def _commands(block: str) -> list[str]:
     cmds = []
-    for block in BLOCKS:
-        for line in block.splitlines():
-            line = line.split("  #")[0].strip()
-            if line.startswith("distillhub "):
-                cmds.append(line)
+    for line in block.splitlines():
+        line = line.split("  #")[0].strip()
+        for part in line.split("&&"):
+            part = part.strip()
+            if part.startswith("distillhub "):
+                cmds.append(part)
     return cmds
+
+
+def _run(cmd: str) -> None:
+    argv = shlex.split(cmd)
+    proc = subprocess.run([sys.executable, "-m", "distillhub", *argv[1:], *(["--no-progress"] if argv[1] in ("eval", "pull", "table") else [])],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, f"{cmd}\n{proc.stderr[-2000:]}"
 
 
 def test_readme_starts_with_the_two_commands():
     first, second = BLOCKS[0].strip(), BLOCKS[1].strip()
     assert "pip install torch==2.13.0" in first and "distillhub eval" in first
     assert "pip install torch==2.13.0" in second and "pytest" in second
-    # the main job's dataset must be bundled
     name = first.split("distillhub eval ")[1].split()[0]
     from distillhub.registry import bundled_names
 
-    assert name in bundled_names()
+    assert name in bundled_names(), "the main job must run on a dataset bundled with the package"
     ci = (ROOT / ".ci/run").read_text()
-    assert 'pip install -q -e ".[test]"' in ci and "pip install -q torch==2.13.0" in ci and "python -m pytest" in ci
+    assert "pip install -q torch==2.13.0" in ci and 'pip install -q -e ".[test]"' in ci and "python -m pytest" in ci
 
 
-FAST = [c for c in _commands() if c.split()[1] in ("list", "eval", "import") and "--agents" in c or c.split()[1] == "list"]
-SLOW = [c for c in _commands() if c not in FAST]
+BLOCK_IDS = [i for i, b in enumerate(BLOCKS) if i != 1 and _commands(b)]
 
 
-def _run(cmd: str, tmp_path: Path) -> None:
-    argv = shlex.split(cmd)
-    proc = subprocess.run([sys.executable, "-m", "distillhub", *argv[1:]], cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, f"{cmd}\n{proc.stderr[-2000:]}"
-
-
-@pytest.mark.parametrize("cmd", FAST)
-def test_readme_fast_commands(cmd, tmp_path):
-    _run(cmd, tmp_path)
+@pytest.mark.parametrize("i", BLOCK_IDS, ids=lambda i: f"block{i}")
+def test_readme_block_runs_in_order(i):
+    """Each bash block's commands, in order, with one cache (so `pull` then `eval` works as shown)."""
+    cmds = [c for c in _commands(BLOCKS[i]) if c.split()[1] not in LONG]
+    if not cmds:
+        pytest.skip("only long jobs in this block")
+    for cmd in cmds:
+        _run(cmd)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cmd", [c for c in SLOW if " distill " not in f" {c} " and " rl " not in f" {c} "])
-def test_readme_slow_commands(cmd, tmp_path):
-    _run(cmd, tmp_path)
+@pytest.mark.parametrize("cmd", [c for b in BLOCKS for c in _commands(b) if c.split()[1] == "table"])
+def test_readme_table_commands(cmd, tmp_path):
+    _run(f"{cmd} --results-dir {tmp_path}")
 
 
 def test_readme_python_api_block():
