@@ -207,9 +207,10 @@ class Dataset:
         return folder
 
     # ------------------------------------------------------------------ training
-    def train(self, learners: LearnerBatch) -> LearnerBatch:
-        """Every learner of the batch after one SGD step on this dataset (SPEC section 4)."""
-        dev = learners.stacks[0].params[0].device
+    def train(self, learners):
+        """Every learner of the batch (``LearnerBatch`` or ``CNNBatch``) after one SGD step on this
+        dataset (SPEC section 4)."""
+        dev = learners.params[0].device if hasattr(learners, "level") else learners.stacks[0].params[0].device
         return learners.trained(self.x.to(dev), self.y.to(dev), self.inner_lr.to(dev))
 
     def train_module(self, module: torch.nn.Module, *, inplace: bool = False) -> torch.nn.Module:

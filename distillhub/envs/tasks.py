@@ -51,13 +51,24 @@ class Task:
     def obs_dim(self) -> int:
         return math.prod(self.obs_shape)
 
-    def batched_env(self, batch_shape: tuple[int, ...] | int, *, device="cpu"):
-        """A batched torch implementation of this task's environment."""
+    @property
+    def family(self) -> str:
+        if self.env_id == ENV_ID:
+            return "cartpole"
+        return "atari" if self.env_id.endswith("NoFrameskip-v4") else "mujoco"
+
+    def batched_env(self, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int | None = None):
+        """A batched implementation of this task's environment (one episode per slot)."""
         if self.env_id == ENV_ID:
             return BatchedNDCartPole(self.env_kwargs["dims"], batch_shape, device=device)
+        if self.family == "atari":
+            from distillhub.envs.atari import BatchedAtari
+
+            return BatchedAtari(self.env_id[: -len("NoFrameskip-v4")], batch_shape, device=device,
+                                **({"max_steps": max_steps} if max_steps else {}))
         raise DistillhubError(
             f"evaluating {self.env_id} is not supported by this version of distillhub yet "
-            "(N-D cart-pole only; Atari and MuJoCo evaluation are on the roadmap)"
+            "(N-D cart-pole and Atari; MuJoCo evaluation is on the roadmap)"
         )
 
     def to_dict(self) -> dict[str, Any]:

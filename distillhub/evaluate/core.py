@@ -80,13 +80,18 @@ def score_policies(
     generator: torch.Generator,
     device: torch.device | str = "cpu",
     on_step: Callable[[int, int], None] | None = None,
+    max_steps: int | None = None,
 ) -> torch.Tensor:
     """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each.
 
     ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits.
     """
-    env = task.batched_env((n_policies, n_episodes), device=device)
-    returns = run_episodes(policy, env, generator, on_step=on_step)
+    env = task.batched_env((n_policies, n_episodes), device=device, max_steps=max_steps)
+    try:
+        returns = run_episodes(policy, env, generator, on_step=on_step)
+    finally:
+        if hasattr(env, "close"):
+            env.close()
     return returns.mean(dim=1)
 
 
@@ -100,6 +105,7 @@ def evaluate(
     device: str | torch.device | None = "cpu",
     max_envs: int = 20_000,
     on_step: Callable[[int, int], None] | None = None,
+    max_steps: int | None = None,
 ) -> CellResult:
     """Score ``n_learners`` learners from ``distribution``, each trained one step on ``dataset``.
 
@@ -113,23 +119,41 @@ def evaluate(
     g_init = torch.Generator().manual_seed(init_seed)
     g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
     task = dataset.task
-    task.batched_env((1, 1), device=dev)  # fails early, with a clear message, for tasks not evaluable here
+    if task.family == "mujoco":
+        task.batched_env((1, 1), device=dev)  # fails early, with a clear message
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
     per_chunk = max(1, max_envs // n_episodes)
     scores = []
     for lo in range(0, n_learners, per_chunk):
         chunk = specs[lo : lo + per_chunk]
-        batch = LearnerBatch.init(chunk, task.obs_dim, task.n_actions, g_init, device=dev)
+        if task.family == "atari":
+            batch = _atari_batch(dataset, chunk, g_init, dev)
+        else:
+            batch = LearnerBatch.init(chunk, task.obs_dim, task.n_actions, g_init, device=dev)
         trained = dataset.train(batch)
         with torch.no_grad():
-            s = score_policies(trained.forward, task, len(chunk), n_episodes, generator=g_ep, device=dev, on_step=on_step)
+            s = score_policies(trained.forward, task, len(chunk), n_episodes, generator=g_ep, device=dev, on_step=on_step,
+                               max_steps=max_steps)
         scores.append(trained.unsort(s).cpu())
     seconds = time.perf_counter() - start
     return CellResult(
         dataset.name, dist.name, n_learners, n_episodes, seed,
         torch.cat(scores).double().numpy(), seconds, str(dev), [str(s) for s in specs], dist.note,
     )
+
+
+def _atari_batch(dataset: Dataset, specs, generator: torch.Generator, device):
+    from distillhub.learners.cnn import CNNBatch, encoder_keys
+
+    level = int(dataset.card.meta["encoder"].get("level") or 0)
+    if any(s.family != "mlp" or s.L != 2 or s.h != 64 or s.act != "tanh" for s in specs):
+        raise DistillhubError("on Atari the learner is alpha_a (the Nature CNN): use lambda, ortho-1, xe or xe-1")
+    missing = [k for k in encoder_keys(level) if k not in dataset.extras]
+    if missing:
+        raise DistillhubError(f"dataset `{dataset.name}` has encoder level {level} but lacks tensor(s) {', '.join(missing)}")
+    enc = {k: dataset.extras[k] for k in encoder_keys(level)}
+    return CNNBatch.init(list(specs), dataset.task.n_actions, generator, level=level, encoder=enc, device=device)
 
 
 def evaluate_random(
@@ -140,6 +164,7 @@ def evaluate_random(
     seed: int = 0,
     device: str | torch.device | None = "cpu",
     dataset_name: str | None = None,
+    max_steps: int | None = None,
 ) -> CellResult:
     """The uniform random agent on ``task``: ``n_agents`` x ``n_episodes`` episodes."""
     dev = _device(device)
@@ -150,7 +175,7 @@ def evaluate_random(
     def uniform(obs: torch.Tensor) -> torch.Tensor:
         return obs.new_zeros(*obs.shape[:2], task.n_actions)
 
-    s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev)
+    s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev, max_steps=max_steps)
     return CellResult(
         dataset_name or task.name, RANDOM_AGENT, n_agents, n_episodes, seed,
         s.cpu().double().numpy(), time.perf_counter() - start, str(dev), [], "uniform random actions",

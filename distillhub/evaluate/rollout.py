@@ -31,6 +31,8 @@ def run_episodes(
     come first (a learner's score is the mean over its episodes, so order is irrelevant) and the
     forward pass only sees the running columns. ``on_step(t, running)`` reports progress.
     """
+    if not getattr(env, "supports_reorder", True):
+        compact_every = 0
     obs = env.reset(generator)
     n, m = env.batch_shape
     returns = torch.zeros(n, m, device=env.device)

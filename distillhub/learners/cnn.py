@@ -1,0 +1,145 @@
+"""alpha_a, the paper's Atari learner (Nature CNN), batched across learners, with an encoder split.
+
+Layers: conv 4->32 8x8/4, ReLU; conv 32->64 4x4/2, ReLU; conv 64->64 3x3/1, ReLU; flatten (3136);
+linear 3136->512, ReLU; linear 512->A. Encoder level ``l`` makes layers ``[0, l)`` a shared,
+frozen encoder (stored in the dataset as ``encoder.conv<i>.*`` / ``encoder.fc<i>.*``) and
+layers ``[l, 5)`` the learner sampled fresh each time. Many learners run in one pass through
+grouped convolutions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from distillhub.learners.spec import LearnerSpec
+from distillhub.learners.stack import init_layer
+
+__all__ = ["CNNBatch", "encoder_forward", "cnn_learner_forward", "N_LAYERS", "encoder_keys"]
+
+N_LAYERS = 5
+CONVS = [(4, 32, 8, 4), (32, 64, 4, 2), (64, 64, 3, 1)]  # in, out, kernel, stride
+
+
+def encoder_keys(level: int) -> list[str]:
+    keys = []
+    for i in range(level):
+        name = f"conv{i}" if i < 3 else f"fc{i - 3}"
+        keys += [f"encoder.{name}.weight", f"encoder.{name}.bias"]
+    return keys
+
+
+def encoder_forward(enc: dict[str, torch.Tensor], x: torch.Tensor, level: int) -> torch.Tensor:
+    """The frozen shared encoder on ``[N, 4, 84, 84]`` frames (the identity at level 0)."""
+    h = x
+    for i in range(level):
+        if i < 3:
+            h = F.relu(F.conv2d(h, enc[f"encoder.conv{i}.weight"], enc[f"encoder.conv{i}.bias"], stride=CONVS[i][3]))
+        else:
+            if h.dim() == 4:
+                h = h.flatten(1)
+            h = F.relu(h @ enc[f"encoder.fc{i - 3}.weight"].T + enc[f"encoder.fc{i - 3}.bias"])
+    return h
+
+
+def cnn_learner_forward(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, *, shared: bool) -> torch.Tensor:
+    """Layers ``[level, 5)`` of ``n`` learners. ``h`` is the encoder's output, shared by every learner
+    (``[B, ...]``) or one batch per learner (``[n, B, ...]``). Returns logits ``[n, B, A]``."""
+    n = params[0].shape[0]
+    j = 0
+    layer = level
+    if layer < 3:  # convolutions, kept as [B, n*C, H, W] between layers
+        if shared:
+            x = h
+            w, b = params[0], params[1]
+            x = F.conv2d(x, w.reshape(-1, *w.shape[2:]), b.reshape(-1), stride=CONVS[layer][3])
+        else:
+            B = h.shape[1]
+            x = h.transpose(0, 1).reshape(B, n * h.shape[2], *h.shape[3:])
+            w, b = params[0], params[1]
+            x = F.conv2d(x, w.reshape(-1, *w.shape[2:]), b.reshape(-1), stride=CONVS[layer][3], groups=n)
+        x = F.relu(x)
+        j, layer = 2, layer + 1
+        while layer < 3:
+            w, b = params[j], params[j + 1]
+            x = F.relu(F.conv2d(x, w.reshape(-1, *w.shape[2:]), b.reshape(-1), stride=CONVS[layer][3], groups=n))
+            j, layer = j + 2, layer + 1
+        B = x.shape[0]
+        h = x.reshape(B, n, -1).transpose(0, 1)  # [n, B, 3136]
+        shared = False
+    elif h.dim() == 4 or (not shared and h.dim() == 5):
+        h = h.flatten(-3)
+    while layer < N_LAYERS:
+        w, b = params[j], params[j + 1]
+        h = torch.matmul(h, w) + b.unsqueeze(-2)
+        if layer < N_LAYERS - 1:
+            h = F.relu(h)
+        j, layer = j + 2, layer + 1
+    return h
+
+
+def _shapes(n_actions: int) -> list[tuple[str, tuple[int, ...]]]:
+    return [("conv", (32, 4, 8, 8)), ("conv", (64, 32, 4, 4)), ("conv", (64, 64, 3, 3)),
+            ("linear", (512, 3136)), ("linear", (n_actions, 512))]
+
+
+@dataclass
+class CNNBatch:
+    """``n`` alpha_a learners above a frozen encoder of ``level`` layers."""
+
+    specs: list[LearnerSpec]
+    params: tuple[torch.Tensor, ...]
+    level: int
+    encoder: dict[str, torch.Tensor]
+
+    @property
+    def n(self) -> int:
+        return len(self.specs)
+
+    @property
+    def order(self) -> torch.Tensor:
+        return torch.arange(self.n)
+
+    @classmethod
+    def init(cls, specs: list[LearnerSpec], n_actions: int, generator: torch.Generator, *, level: int = 0,
+             encoder: dict[str, torch.Tensor] | None = None, device="cpu") -> CNNBatch:
+        layers = _shapes(n_actions)[level:]
+        weights: list[list[torch.Tensor]] = [[] for _ in layers]
+        for spec in specs:
+            gains = [spec.gain if spec.gain is not None else math.sqrt(2.0)] * (len(layers) - 1) + [
+                spec.gain if spec.gain is not None else spec.out_gain]
+            for i, ((kind, shape), gain) in enumerate(zip(layers, gains)):
+                w = init_layer(shape[0], math.prod(shape[1:]), spec, gain, generator).reshape(shape)
+                weights[i].append(w if kind == "conv" else w.T)
+        params: list[torch.Tensor] = []
+        for (kind, shape), ws in zip(layers, weights):
+            params += [torch.stack(ws).to(device), torch.zeros(len(specs), shape[0], device=device)]
+        enc = {k: v.to(device) for k, v in (encoder or {}).items()}
+        return cls(list(specs), tuple(params), level, enc)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """Encode frames ``[..., 4, 84, 84]`` (any leading shape) with the frozen encoder."""
+        lead = x.shape[:-3]
+        h = encoder_forward(self.encoder, x.reshape(-1, *x.shape[-3:]), self.level)
+        return h.reshape(*lead, *h.shape[1:])
+
+    def forward(self, x: torch.Tensor, params: tuple[torch.Tensor, ...] | None = None) -> torch.Tensor:
+        """``x`` is ``[n, B, 4, 84, 84]`` (per learner) or ``[B, 4, 84, 84]`` (shared)."""
+        shared = x.dim() == 4
+        return cnn_learner_forward(self.params if params is None else params, self.features(x), self.level, shared=shared)
+
+    def trained(self, x: torch.Tensor, y: torch.Tensor, lr) -> CNNBatch:
+        h = self.features(x)
+
+        def loss(p):
+            out = cnn_learner_forward(p, h, self.level, shared=True)
+            return (out - y).pow(2).mean(dim=(-2, -1)).sum()
+
+        grads = torch.func.grad(loss)(self.params)
+        return CNNBatch(self.specs, tuple(p - lr * g for p, g in zip(self.params, grads)), self.level, self.encoder)
+
+    def unsort(self, values: torch.Tensor) -> torch.Tensor:
+        return values
