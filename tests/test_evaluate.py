@@ -104,3 +104,43 @@ def test_formats_carry_required_columns(cp2d):
     assert required <= set(header)
     assert "\\begin{tabular}" in render(long, None, "latex")
     assert render(long, None, "md").startswith("|")
+
+
+@needs_ref
+def test_atari_evaluation_runs_batched_with_encoder():
+    """alpha_a learners over the published Centipede level-2 encoder, a short guarded episode each."""
+    pytest.importorskip("ale_py")
+    ref = REF.parent / "Atari/Centipede/l2"
+    ds = import_legacy(ref / "distiller_sd.pt", encoder=ref / "encoder_sd.pt")
+    r = evaluate(ds, "lambda", n_learners=2, n_episodes=1, seed=0, max_steps=40)
+    assert r.n_learners == 2 and np.all(r.scores >= 0)
+    again = evaluate(ds, "lambda", n_learners=2, n_episodes=1, seed=0, max_steps=40)
+    assert np.array_equal(r.scores, again.scores)
+    with pytest.raises(Exception, match="alpha_a"):
+        evaluate(ds, "random-h", n_learners=2, n_episodes=1, max_steps=5)
+
+
+def test_cnn_batch_equals_learners_alone_before_and_after_training():
+    import torch
+
+    from distillhub.learners.cnn import CNNBatch
+    from distillhub.learners.spec import LearnerSpec
+
+    g = torch.Generator().manual_seed(0)
+    x, y = torch.rand(3, 4, 84, 84, generator=g), torch.randn(3, 6, generator=g)
+    for level in (0, 2, 4):
+        enc = {}
+        if level:
+            donor = CNNBatch.init([LearnerSpec()], 6, torch.Generator().manual_seed(1))
+            names = ["conv0", "conv1", "conv2", "fc0"]
+            for i in range(level):
+                w, b = donor.params[2 * i][0], donor.params[2 * i + 1][0]
+                enc[f"encoder.{names[i]}.weight"] = w if i < 3 else w.T
+                enc[f"encoder.{names[i]}.bias"] = b
+        batch = CNNBatch.init([LearnerSpec(), LearnerSpec(gain=1.0)], 6, torch.Generator().manual_seed(2), level=level, encoder=enc)
+        trained = batch.trained(x, y, 0.5)
+        for i in range(2):
+            alone = CNNBatch(batch.specs[i:i + 1], tuple(p[i:i + 1] for p in batch.params), level, enc).trained(x, y, 0.5)
+            torch.testing.assert_close(alone.forward(x)[0], trained.forward(x)[i], atol=1e-4, rtol=1e-4)
+            per = trained.forward(x.unsqueeze(0).expand(2, *x.shape).contiguous())
+            torch.testing.assert_close(per, trained.forward(x), atol=1e-4, rtol=1e-4)
