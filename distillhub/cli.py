@@ -79,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     e.add_argument("--random-agent", action="store_true", help="add the uniform random agent as a row per dataset")
     e.add_argument("--mirror", metavar="DIR", help="mirror folder for registered datasets not yet cached")
+    e.add_argument("--max-steps", type=_positive, help="truncate every episode after this many agent steps (Atari guard)")
     output_args(e)
 
     t = sub.add_parser("table", help="run an experiment definition from eval/ and write its table",
@@ -211,7 +212,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         dists = [get_distribution(n) for n in names]  # fail on a bad name before loading or running anything
         datasets = [load_dataset(d, mirror=args.mirror) for d in args.datasets]
         long = evaluate_table(datasets, dists, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
-                              device=args.device, random_agent=args.random_agent, progress=progress)
+                              device=args.device, random_agent=args.random_agent, progress=progress,
+                              max_steps=args.max_steps)
         wide = None
     if args.format == "table":
         text = brief(long).to_string(index=False) + "\n"

@@ -60,7 +60,8 @@ class Task:
     def batched_env(self, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int | None = None):
         """A batched implementation of this task's environment (one episode per slot)."""
         if self.env_id == ENV_ID:
-            return BatchedNDCartPole(self.env_kwargs["dims"], batch_shape, device=device)
+            return BatchedNDCartPole(self.env_kwargs["dims"], batch_shape, device=device,
+                                     **({"max_steps": max_steps} if max_steps else {}))
         if self.family == "atari":
             from distillhub.envs.atari import BatchedAtari
 

@@ -38,6 +38,7 @@ def evaluate_table(
     device: str | None = "cpu",
     random_agent: bool = False,
     progress: bool = False,
+    max_steps: int | None = None,
 ) -> pd.DataFrame:
     """One row per (dataset, distribution) cell, plus one random-agent row per dataset if asked."""
     dists = [get_distribution(d) if isinstance(d, str) else d for d in distributions]
@@ -46,11 +47,12 @@ def evaluate_table(
     for ds in datasets:
         for dist in dists:
             bar.set_postfix_str(f"{ds.name} / {dist.name}")
-            rows.append(evaluate(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device).row())
+            rows.append(evaluate(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device,
+                                 max_steps=max_steps).row())
             bar.update(1)
         if random_agent:
             rows.append(evaluate_random(ds.task, n_agents=n_learners, n_episodes=n_episodes, seed=seed, device=device,
-                                        dataset_name=ds.name).row())
+                                        dataset_name=ds.name, max_steps=max_steps).row())
             bar.update(1)
     bar.close()
     return pd.DataFrame(rows)
