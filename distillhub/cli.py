@@ -184,7 +184,7 @@ def _emit(text: str, args: argparse.Namespace) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from distillhub.evaluate.tables import brief, evaluate_arch_grid, evaluate_table, pivot, render
+    from distillhub.evaluate.tables import brief, evaluate_arch_grid, evaluate_table, render
     from distillhub.learners.distributions import get_distribution, parse_arch_grid
     from distillhub.learners.spec import LearnerSpec
     from distillhub.registry import load_dataset

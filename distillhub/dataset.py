@@ -22,7 +22,6 @@ from distillhub.card import CARD_FORMAT, CITATION, Card, parse_card, render_card
 from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
 from distillhub.learners.spec import LearnerSpec
-from distillhub.learners.stack import LearnerBatch
 
 __all__ = ["Dataset", "TENSORS_FILE", "CARD_FILE", "sha256_file"]
 

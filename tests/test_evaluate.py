@@ -50,7 +50,6 @@ def test_same_seed_same_table_bit_for_bit(cp2d):
 @needs_ref
 def test_batched_scores_equal_learners_scored_one_at_a_time(cp2d):
     """The batch of mixed widths must give each learner the score it gets alone."""
-    from distillhub.evaluate.core import score_policies
     from distillhub.learners.spec import LearnerSpec
     from distillhub.learners.stack import LearnerBatch
     import torch

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from distillhub.card import parse_card, render_card
-from distillhub.dataset import Dataset, sha256_file
+from distillhub.dataset import sha256_file
 from distillhub.errors import ChecksumError, DatasetNotFoundError, InvalidDatasetError, SourceUnavailableError
 from distillhub.registry import bundled_path, load_dataset
 from distillhub.registry.hub import list_datasets, pull, remove, search, show, verify

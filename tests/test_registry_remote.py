@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from distillhub.card import parse_card, render_card
-from distillhub.dataset import Dataset, sha256_file
+from distillhub.dataset import sha256_file
 from distillhub.errors import SourceUnavailableError
 from distillhub.registry.hub import pull
 

@@ -11,17 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from pathlib import Path
 from typing import Any
 
 import torch
-from tqdm.auto import tqdm
 
 from distillhub.dataset import Dataset
 from distillhub.distill.common import EpisodeTracker, collect_rollout, make_critic, ppo_policy_loss
 from distillhub.distill.runlog import (
-    code_version, hardware, load_checkpoint, plot_curves, save_checkpoint, sigterm_as_interrupt, write_curves,
+    code_version, drive, hardware, plot_curves, save_checkpoint, start, write_curves,
 )
 from distillhub.distill.settings import PPMOSettings
 from distillhub.envs.tasks import cartpole_task
@@ -186,44 +184,11 @@ class PPMORun:
         return score
 
     def run(self, *, resume: bool = False, progress: bool = True) -> Dataset:
-        s = self.s
-        if resume:
-            self.load_state_dict(load_checkpoint(self.checkpoint_path))
-        elif self.checkpoint_path.exists():
-            raise DistillhubError(f"{self.checkpoint_path} exists: pass --resume to continue that run, or choose another --out")
-        torch.set_num_threads(s.threads)
-        self.out.mkdir(parents=True, exist_ok=True)
-        bar = tqdm(total=s.meta_epochs, initial=self.epoch, desc=f"PPMO {self.name}", unit="ep", disable=not progress,
-                   dynamic_ncols=True)
-        last_ckpt = time.perf_counter()
-        try:
-            with sigterm_as_interrupt():
-                while self.epoch < s.meta_epochs and not (s.time_budget_s and self.elapsed >= s.time_budget_s):
-                    t0 = time.perf_counter()
-                    row = self.meta_epoch()
-                    self.epoch += 1
-                    self.elapsed += time.perf_counter() - t0
-                    row = {"meta_epoch": self.epoch, "seconds": round(self.elapsed, 3), **row}
-                    if s.eval_every and self.epoch % s.eval_every == 0:
-                        row["eval_score"] = self.periodic_eval()
-                    self.history.append(row)
-                    bar.update(1)
-                    bar.set_postfix(ret=f"{row['train_return']:.0f}", best=f"{self.best['score']:.0f}" if self.best else "-",
-                                    lr=f"{row['inner_lr']:.3g}")
-                    if (time.perf_counter() - last_ckpt >= s.checkpoint_every_s) or (
-                        s.checkpoint_every and self.epoch % s.checkpoint_every == 0
-                    ):
-                        self.checkpoint()
-                        last_ckpt = time.perf_counter()
-        except KeyboardInterrupt:
-            self.checkpoint()
-            bar.close()
-            raise DistillhubError(
-                f"interrupted at meta-epoch {self.epoch}; checkpoint written to {self.checkpoint_path}: "
-                "continue with the same command plus --resume"
-            ) from None
-        bar.close()
-        self.checkpoint()
+        start(self, resume=resume)
+        drive(self, total=self.s.meta_epochs, desc=f"PPMO {self.name}", counter="meta_epoch", step=self.meta_epoch,
+              evaluate=self.periodic_eval, progress=progress,
+              postfix=lambda row: {"ret": f"{row['train_return']:.0f}", "lr": f"{row['inner_lr']:.3g}",
+                                   "best": f"{self.best['score']:.0f}" if self.best else "-"})
         return self.finish()
 
     def finish(self) -> Dataset:

@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 from typing import Any
 
 import torch
-from tqdm.auto import tqdm
 
 from distillhub.distill.common import EpisodeTracker, collect_rollout, make_critic, ppo_policy_loss
-from distillhub.distill.runlog import load_checkpoint, plot_curves, save_checkpoint, sigterm_as_interrupt, write_curves
+from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves
 from distillhub.distill.settings import PPOSettings
 from distillhub.envs.tasks import cartpole_task
-from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import cell_seeds, score_policies
 from distillhub.evaluate.stats import summarize
 from distillhub.learners.spec import LearnerSpec
@@ -101,40 +98,17 @@ class PPORun:
 
     def checkpoint(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
-        save_checkpoint(self.out / "checkpoint.pt", self.state_dict())
+        save_checkpoint(self.checkpoint_path, self.state_dict())
         write_curves(self.out / "curves.csv", self.history)
 
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out / "checkpoint.pt"
+
     def run(self, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
-        s = self.s
-        ckpt = self.out / "checkpoint.pt"
-        if resume:
-            self.load_state_dict(load_checkpoint(ckpt))
-        elif ckpt.exists():
-            raise DistillhubError(f"{ckpt} exists: pass --resume to continue that run, or choose another --out")
-        torch.set_num_threads(s.threads)
-        bar = tqdm(total=s.epochs, initial=self.epoch, desc=f"PPO cartpole-{s.dims}d", unit="ep", disable=not progress)
-        last = time.perf_counter()
-        try:
-            with sigterm_as_interrupt():
-                while self.epoch < s.epochs and not (s.time_budget_s and self.elapsed >= s.time_budget_s):
-                    t0 = time.perf_counter()
-                    row = self.epoch_step()
-                    self.epoch += 1
-                    self.elapsed += time.perf_counter() - t0
-                    row = {"epoch": self.epoch, "seconds": round(self.elapsed, 3), **row}
-                    if s.eval_every and self.epoch % s.eval_every == 0:
-                        row["eval_score"] = self.evaluate(s.eval_learners, s.eval_episodes, 1234)["mean"]
-                    self.history.append(row)
-                    bar.update(1)
-                    bar.set_postfix(ret=f"{row['train_return']:.0f}")
-                    if time.perf_counter() - last >= s.checkpoint_every_s or (s.checkpoint_every and self.epoch % s.checkpoint_every == 0):
-                        self.checkpoint()
-                        last = time.perf_counter()
-        except KeyboardInterrupt:
-            self.checkpoint()
-            raise DistillhubError(f"interrupted at epoch {self.epoch}; checkpoint in {ckpt}: rerun with --resume") from None
-        finally:
-            bar.close()
-        self.checkpoint()
-        plot_curves(self.out / "curves.png", self.history, x="epoch", title=f"PPO cartpole-{s.dims}d")
+        start(self, resume=resume)
+        drive(self, total=self.s.epochs, desc=f"PPO cartpole-{self.s.dims}d", counter="epoch", step=self.epoch_step,
+              evaluate=lambda: self.evaluate(self.s.eval_learners, self.s.eval_episodes, 1234)["mean"],
+              postfix=lambda row: {"ret": f"{row['train_return']:.0f}"}, progress=progress)
+        plot_curves(self.out / "curves.png", self.history, x="epoch", title=f"PPO cartpole-{self.s.dims}d")
         return self.evaluate(10, 100, 0)

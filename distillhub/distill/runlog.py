@@ -109,3 +109,56 @@ def sigterm_as_interrupt():
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+def drive(run, *, total: int, desc: str, counter: str, step, evaluate, postfix, progress: bool) -> None:
+    """The training loop PPMO and PPO share: budgets, periodic evaluation, progress, checkpoints.
+
+    ``run`` has ``s`` (settings), ``epoch``, ``elapsed``, ``history``, ``checkpoint()`` and
+    ``checkpoint_path``; ``step()`` does one (meta-)epoch and returns its curve row; ``evaluate()``
+    returns the periodic score; ``postfix(row)`` the progress bar's fields. Ctrl-C or SIGTERM writes
+    a checkpoint and raises a :class:`DistillhubError` saying how to resume.
+    """
+    from tqdm.auto import tqdm
+    import time
+
+    s = run.s
+    bar = tqdm(total=total, initial=run.epoch, desc=desc, unit="ep", disable=not progress, dynamic_ncols=True)
+    last_ckpt = time.perf_counter()
+    try:
+        with sigterm_as_interrupt():
+            while run.epoch < total and not (s.time_budget_s and run.elapsed >= s.time_budget_s):
+                t0 = time.perf_counter()
+                row = step()
+                run.epoch += 1
+                run.elapsed += time.perf_counter() - t0
+                row = {counter: run.epoch, "seconds": round(run.elapsed, 3), **row}
+                if s.eval_every and run.epoch % s.eval_every == 0:
+                    row["eval_score"] = evaluate()
+                run.history.append(row)
+                bar.update(1)
+                bar.set_postfix(**postfix(row))
+                if time.perf_counter() - last_ckpt >= s.checkpoint_every_s or (
+                    s.checkpoint_every and run.epoch % s.checkpoint_every == 0
+                ):
+                    run.checkpoint()
+                    last_ckpt = time.perf_counter()
+    except KeyboardInterrupt:
+        run.checkpoint()
+        raise DistillhubError(
+            f"interrupted at {counter.replace('_', '-')} {run.epoch}; checkpoint written to {run.checkpoint_path}: "
+            "continue with the same command plus --resume"
+        ) from None
+    finally:
+        bar.close()
+    run.checkpoint()
+
+
+def start(run, *, resume: bool) -> None:
+    """Load the checkpoint on ``--resume``; refuse to overwrite an existing run otherwise."""
+    if resume:
+        run.load_state_dict(load_checkpoint(run.checkpoint_path))
+    elif run.checkpoint_path.exists():
+        raise DistillhubError(f"{run.checkpoint_path} exists: pass --resume to continue that run, or choose another --out")
+    torch.set_num_threads(run.s.threads)
+    run.out.mkdir(parents=True, exist_ok=True)
