@@ -148,8 +148,9 @@ def test_search_show_rm_verify(reference_dir, isolated_cache):
     # corrupt the cached copy: verify reports it
     p = ds.path / "dataset.safetensors"
     p.write_bytes(p.read_bytes()[:-1] + b"\x00")
-    report = verify(["cartpole-1d-k2"])
+    report = verify(["rl2sl/cartpole-1d-k2"])
     assert not report["ok"].iloc[0]
+    assert verify(["cartpole-1d-k2"])["ok"].all()  # ours, bundled: verified in the package
     assert remove("rl2sl/cartpole-1d-k2") and not ds.path.exists()
     with pytest.raises(DatasetNotFoundError, match="not cached"):
         remove("rl2sl/cartpole-1d-k2")

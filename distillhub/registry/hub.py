@@ -201,6 +201,8 @@ def verify(names: list[str] | None = None) -> pd.DataFrame:
         for n in names:
             ref, rev = parse_ref(n)
             e = resolve(ref, index)
+            if e.source["kind"] == "bundled":
+                continue
             hits = [p for p in entries if p.parent == cache.entry_dir(e.name, rev or e.revision).parent
                     and (rev is None or p.name == rev)]
             if not hits:
@@ -208,6 +210,13 @@ def verify(names: list[str] | None = None) -> pd.DataFrame:
             wanted += hits
         entries = wanted
     rows = []
+    for n in names or []:  # bundled datasets live in the package, not the cache: verify them in place
+        e = resolve(parse_ref(n)[0], index)
+        if e.source["kind"] == "bundled":
+            p = cached_path(e)
+            actual = sha256_file(p / TENSORS_FILE)
+            rows.append({"name": e.name, "revision": e.version, "ok": actual == e.card.meta["sha256"],
+                         "expected": e.card.meta["sha256"], "actual": actual, "path": str(p)})
     for p in entries:
         meta = cache.read_meta(p)
         try:
