@@ -80,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--random-agent", action="store_true", help="add the uniform random agent as a row per dataset")
     e.add_argument("--mirror", metavar="DIR", help="mirror folder for registered datasets not yet cached")
     e.add_argument("--max-steps", type=_positive, help="truncate every episode after this many agent steps (Atari guard)")
+    e.add_argument("--obs-norm", choices=["auto", "dataset", "warmup"], default="auto",
+                   help="MuJoCo observation normalisation: the dataset's frozen obs_mean/obs_var, or estimated by a "
+                   "warm-up with a running normaliser (needed for the authors' files, which lack them)")
     output_args(e)
 
     t = sub.add_parser("table", help="run an experiment definition from eval/ and write its table",
@@ -213,7 +216,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         datasets = [load_dataset(d, mirror=args.mirror) for d in args.datasets]
         long = evaluate_table(datasets, dists, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
                               device=args.device, random_agent=args.random_agent, progress=progress,
-                              max_steps=args.max_steps)
+                              max_steps=args.max_steps, obs_norm=args.obs_norm)
         wide = None
     if args.format == "table":
         text = brief(long).to_string(index=False) + "\n"

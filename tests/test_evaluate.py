@@ -143,3 +143,33 @@ def test_cnn_batch_equals_learners_alone_before_and_after_training():
             torch.testing.assert_close(alone.forward(x)[0], trained.forward(x)[i], atol=1e-4, rtol=1e-4)
             per = trained.forward(x.unsqueeze(0).expand(2, *x.shape).contiguous())
             torch.testing.assert_close(per, trained.forward(x), atol=1e-4, rtol=1e-4)
+
+
+@needs_ref
+def test_mujoco_gaussian_learners_beat_random_on_reacher():
+    pytest.importorskip("mujoco")
+    from distillhub.errors import DistillhubError
+
+    ds = import_legacy(REF.parent / "MuJoCo/reacher_b64_state.ckpt")
+    with pytest.raises(DistillhubError, match="--obs-norm warmup"):
+        evaluate(ds, "lambda", n_learners=2, n_episodes=1)
+    r = evaluate(ds, "lambda", n_learners=4, n_episodes=2, seed=0, obs_norm="warmup", warmup_steps=100)
+    rnd = evaluate_random(ds.task, n_agents=4, n_episodes=2, seed=0)
+    assert "warm-up" in r.note
+    assert r.stats["mean"] > rnd.stats["mean"] + 5  # random Reacher scores about -43
+
+
+@needs_ref
+def test_mujoco_statistics_are_validated():
+    import torch
+
+    from distillhub.errors import InvalidDatasetError
+
+    ds = import_legacy(REF.parent / "MuJoCo/hopper_b64_state.ckpt")
+    ds.extras["obs_mean"], ds.extras["obs_var"] = torch.zeros(10), torch.ones(10)
+    with pytest.raises(InvalidDatasetError, match="obs_mean") as info:
+        ds.validate()
+    assert info.value.field == "obs_mean"
+    ds.extras["obs_mean"] = torch.full((11,), float("nan"))
+    with pytest.raises(InvalidDatasetError, match="NaN"):
+        ds.validate()

@@ -57,7 +57,7 @@ class Task:
             return "cartpole"
         return "atari" if self.env_id.endswith("NoFrameskip-v4") else "mujoco"
 
-    def batched_env(self, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int | None = None):
+    def batched_env(self, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int | None = None, norm=None):
         """A batched implementation of this task's environment (one episode per slot)."""
         if self.env_id == ENV_ID:
             return BatchedNDCartPole(self.env_kwargs["dims"], batch_shape, device=device,
@@ -67,10 +67,12 @@ class Task:
 
             return BatchedAtari(self.env_id[: -len("NoFrameskip-v4")], batch_shape, device=device,
                                 **({"max_steps": max_steps} if max_steps else {}))
-        raise DistillhubError(
-            f"evaluating {self.env_id} is not supported by this version of distillhub yet "
-            "(N-D cart-pole and Atari; MuJoCo evaluation is on the roadmap)"
-        )
+        if self.family == "mujoco":
+            from distillhub.envs.mujoco import BatchedMuJoCo, RunningNorm
+
+            return BatchedMuJoCo(self.env_id, batch_shape, device=device, max_steps=max_steps,
+                                 norm=norm if norm is not None else RunningNorm(self.obs_dim, frozen=True))
+        raise DistillhubError(f"evaluating {self.env_id} is not supported by this version of distillhub")
 
     def to_dict(self) -> dict[str, Any]:
         space = {"type": self.action_space, "n": self.n_actions} if self.action_space == "discrete" else {

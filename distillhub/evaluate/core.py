@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -81,14 +82,18 @@ def score_policies(
     device: torch.device | str = "cpu",
     on_step: Callable[[int, int], None] | None = None,
     max_steps: int | None = None,
+    sample=None,
+    norm=None,
 ) -> torch.Tensor:
     """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each.
 
-    ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits.
+    ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits (or, with
+    ``sample``, whatever ``sample`` turns into actions).
     """
-    env = task.batched_env((n_policies, n_episodes), device=device, max_steps=max_steps)
+    env = task.batched_env((n_policies, n_episodes), device=device, max_steps=max_steps,
+                           **({"norm": norm} if norm is not None else {}))
     try:
-        returns = run_episodes(policy, env, generator, on_step=on_step)
+        returns = run_episodes(policy, env, generator, on_step=on_step, **({"sample": sample} if sample else {}))
     finally:
         if hasattr(env, "close"):
             env.close()
@@ -106,6 +111,8 @@ def evaluate(
     max_envs: int = 20_000,
     on_step: Callable[[int, int], None] | None = None,
     max_steps: int | None = None,
+    obs_norm: str = "auto",
+    warmup_steps: int = 1000,
 ) -> CellResult:
     """Score ``n_learners`` learners from ``distribution``, each trained one step on ``dataset``.
 
@@ -120,7 +127,8 @@ def evaluate(
     g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
     task = dataset.task
     if task.family == "mujoco":
-        task.batched_env((1, 1), device=dev)  # fails early, with a clear message
+        return _evaluate_gaussian(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=dev,
+                                  max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps)
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
     per_chunk = max(1, max_envs // n_episodes)
@@ -141,6 +149,58 @@ def evaluate(
         dataset.name, dist.name, n_learners, n_episodes, seed,
         torch.cat(scores).double().numpy(), seconds, str(dev), [str(s) for s in specs], dist.note,
     )
+
+
+OBS_NORMS = ("auto", "dataset", "warmup")
+
+
+def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int, n_episodes: int, seed: int, device,
+                       max_steps: int | None, obs_norm: str, warmup_steps: int) -> CellResult:
+    """Continuous control: Gaussian learners (MLP mean + state-independent log-std), actions sampled
+    from Normal(mean, exp(log_std)) and clipped to the action bounds."""
+    from distillhub.envs.mujoco import RunningNorm
+
+    task = dataset.task
+    if obs_norm not in OBS_NORMS:
+        raise DistillhubError(f"--obs-norm must be one of {', '.join(OBS_NORMS)}, got `{obs_norm}`")
+    has_stats = "obs_mean" in dataset.extras and "obs_var" in dataset.extras
+    if obs_norm == "dataset" or (obs_norm == "auto" and has_stats):
+        if not has_stats:
+            raise DistillhubError(f"dataset `{dataset.name}` has no obs_mean/obs_var; pass --obs-norm warmup to estimate them")
+        norm = RunningNorm(task.obs_dim, dataset.extras["obs_mean"], dataset.extras["obs_var"], frozen=True)
+        note = "observation normalisation: the dataset's frozen obs_mean/obs_var"
+    elif obs_norm == "warmup":
+        norm = RunningNorm(task.obs_dim)
+        note = f"observation normalisation: estimated by a {warmup_steps}-step warm-up (running mean/var), then frozen"
+    else:
+        raise DistillhubError(
+            f"dataset `{dataset.name}` ships no observation statistics (obs_mean/obs_var); pass --obs-norm warmup to "
+            "estimate them by a warm-up with a running normaliser before scoring"
+        )
+    init_seed, episode_seed = cell_seeds(seed)
+    g_init = torch.Generator().manual_seed(init_seed)
+    g_ep = torch.Generator(device=device).manual_seed(episode_seed)
+    start = time.perf_counter()
+    specs = dist.sample(n_learners, g_init)
+    batch = dataset.train(LearnerBatch.init(specs, task.obs_dim, task.n_actions, g_init, device=device))
+    y_ls = dataset.extras.get("y_logstd", torch.zeros(1, task.n_actions)).to(device)
+    lr = dataset.inner_lr.to(device)
+    # one SGD step of log_std (initialised to 0) on MSE(log_std, y_logstd): d/dls = 2 (ls - y) / A
+    log_std = 0.0 - lr * 2.0 * (0.0 - y_ls) / y_ls.numel()  # every learner's log-std starts at 0: all equal
+    std = log_std.exp().reshape(1, 1, -1)
+
+    def gaussian(mean: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+        return mean + std * torch.randn(mean.shape, generator=g, device=mean.device)
+
+    with torch.no_grad():
+        if obs_norm == "warmup" or (obs_norm == "auto" and not has_stats):
+            score_policies(batch.forward, task, n_learners, 1, generator=g_ep, device=device,
+                           max_steps=warmup_steps, sample=gaussian, norm=norm)
+            norm.frozen = True
+        s = score_policies(batch.forward, task, n_learners, n_episodes, generator=g_ep, device=device,
+                           max_steps=max_steps, sample=gaussian, norm=norm)
+    return CellResult(dataset.name, dist.name, n_learners, n_episodes, seed, batch.unsort(s).cpu().double().numpy(),
+                      time.perf_counter() - start, str(device), [str(x) for x in specs], note)
 
 
 def _atari_batch(dataset: Dataset, specs, generator: torch.Generator, device):
@@ -175,7 +235,16 @@ def evaluate_random(
     def uniform(obs: torch.Tensor) -> torch.Tensor:
         return obs.new_zeros(*obs.shape[:2], task.n_actions)
 
-    s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev, max_steps=max_steps)
+    extra = {}
+    if task.family == "mujoco":
+        import gymnasium as gym
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            space = gym.make(task.env_id).action_space
+        low, high = (torch.as_tensor(b, dtype=torch.float32, device=dev) for b in (space.low, space.high))
+        extra["sample"] = lambda z, g: low + (high - low) * torch.rand(z.shape, generator=g, device=z.device)
+    s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev, max_steps=max_steps, **extra)
     return CellResult(
         dataset_name or task.name, RANDOM_AGENT, n_agents, n_episodes, seed,
         s.cpu().double().numpy(), time.perf_counter() - start, str(dev), [], "uniform random actions",

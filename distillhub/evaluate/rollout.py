@@ -22,11 +22,12 @@ def run_episodes(
     *,
     on_step: Callable[[int, int], None] | None = None,
     compact_every: int = 25,
+    sample: Callable[[torch.Tensor, torch.Generator], torch.Tensor] = sample_actions,
 ) -> torch.Tensor:
     """Run one episode in every slot of ``env`` (batch shape ``[n, m]``) and return the returns.
 
     ``policy`` maps observations ``[n, m, *obs]`` to logits ``[n, m, A]`` (row ``i`` is policy
-    ``i``). Episodes that finished keep earning nothing; the loop ends when all are done.
+    ``i``), which ``sample`` turns into actions (categorical by default). Episodes that finished keep earning nothing; the loop ends when all are done.
     Every ``compact_every`` steps the episodes of each row are reordered so the running ones
     come first (a learner's score is the mean over its episodes, so order is irrelevant) and the
     forward pass only sees the running columns. ``on_step(t, running)`` reports progress.
@@ -50,7 +51,7 @@ def run_episodes(
         elif not t and env.done.all():
             break
         logits = policy(obs[:, :width])
-        actions = sample_actions(logits, generator)
+        actions = sample(logits, generator)
         if width < m:
             actions = torch.cat([actions, actions.new_zeros(n, m - width)], dim=1)
         obs, reward, _, _ = env.step(actions)

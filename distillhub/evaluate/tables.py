@@ -39,6 +39,7 @@ def evaluate_table(
     random_agent: bool = False,
     progress: bool = False,
     max_steps: int | None = None,
+    obs_norm: str = "auto",
 ) -> pd.DataFrame:
     """One row per (dataset, distribution) cell, plus one random-agent row per dataset if asked."""
     dists = [get_distribution(d) if isinstance(d, str) else d for d in distributions]
@@ -48,7 +49,7 @@ def evaluate_table(
         for dist in dists:
             bar.set_postfix_str(f"{ds.name} / {dist.name}")
             rows.append(evaluate(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device,
-                                 max_steps=max_steps).row())
+                                 max_steps=max_steps, obs_norm=obs_norm).row())
             bar.update(1)
         if random_agent:
             rows.append(evaluate_random(ds.task, n_agents=n_learners, n_episodes=n_episodes, seed=seed, device=device,
@@ -104,6 +105,9 @@ class Experiment:
     seed: int = 0
     notes: list[str] = field(default_factory=list)
     paper: dict[str, Any] = field(default_factory=dict)
+    obs_norm: str = "auto"
+    random_agent: bool = False
+    mirror: str = ""
 
     def resolve(self, ref: str) -> Path:
         p = Path(ref)
@@ -139,7 +143,9 @@ def _dataset_ref(exp: Experiment, entry: dict[str, str]) -> Dataset:
     from distillhub.registry import load_dataset
 
     src = entry["source"]
-    ds = load_dataset(exp.resolve(src) if ("/" in src or src.endswith(".pt")) else src)
+    local = src.endswith((".pt", ".ckpt")) or src.startswith((".", "/"))
+    mirror = exp.resolve(exp.mirror) if exp.mirror else None
+    ds = load_dataset(exp.resolve(src) if local else src, mirror=mirror)
     if "label" in entry:
         ds.card.meta["name"] = entry["label"]
     return ds
@@ -153,7 +159,8 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
     sd = exp.seed if seed is None else seed
     if exp.kind == "table":
         datasets = [_dataset_ref(exp, e) for e in exp.datasets]
-        long = evaluate_table(datasets, exp.distributions, n_learners=n, n_episodes=m, seed=sd, device=device, progress=progress)
+        long = evaluate_table(datasets, exp.distributions, n_learners=n, n_episodes=m, seed=sd, device=device,
+                              progress=progress, random_agent=exp.random_agent, obs_norm=exp.obs_norm)
         wide = pivot(long, index="dataset", columns="distribution", order=[d.name for d in datasets])
     elif exp.kind == "arch-grid":
         ds = _dataset_ref(exp, exp.datasets[0])

@@ -1,0 +1,106 @@
+"""MuJoCo tasks, batched through gymnasium's vector API, with observation normalisation.
+
+Observations are normalised as ``clip((obs - mean) / sqrt(var + 1e-8), -10, 10)``. The statistics
+are either *frozen* (a dataset's ``obs_mean``/``obs_var``) or *running* (updated from every batch of
+observations, as gymnasium's ``NormalizeObservation`` does during training).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from distillhub.errors import DistillhubError
+
+__all__ = ["BatchedMuJoCo", "RunningNorm"]
+
+CLIP = 10.0
+EPS = 1e-8
+
+
+class RunningNorm:
+    """Running mean/variance (parallel Welford), initialised like gymnasium's RunningMeanStd."""
+
+    def __init__(self, dim: int, mean: torch.Tensor | None = None, var: torch.Tensor | None = None, *,
+                 frozen: bool = False) -> None:
+        self.mean = torch.zeros(dim, dtype=torch.float64) if mean is None else mean.double().clone()
+        self.var = torch.ones(dim, dtype=torch.float64) if var is None else var.double().clone()
+        self.count = 1e-4
+        self.frozen = frozen
+
+    def update(self, x: torch.Tensor) -> None:
+        if self.frozen:
+            return
+        x = x.double().reshape(-1, self.mean.numel())
+        b_mean, b_var, b = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        delta = b_mean - self.mean
+        tot = self.count + b
+        self.mean = self.mean + delta * b / tot
+        m2 = self.var * self.count + b_var * b + delta.pow(2) * self.count * b / tot
+        self.var = m2 / tot
+        self.count = tot
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        self.update(x)
+        return ((x.double() - self.mean) / torch.sqrt(self.var + EPS)).clamp(-CLIP, CLIP).float()
+
+
+class BatchedMuJoCo:
+    """``batch_shape`` MuJoCo episodes stepped together; one episode per slot, like the other batches."""
+
+    supports_reorder = False
+
+    def __init__(self, env_id: str, batch_shape: tuple[int, ...] | int, *, norm: RunningNorm, device="cpu",
+                 max_steps: int | None = None) -> None:
+        try:
+            import gymnasium as gym
+            import mujoco  # noqa: F401
+        except ImportError:
+            raise DistillhubError('MuJoCo needs the mujoco package: pip install "distillhub[mujoco]"') from None
+        self.batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
+        self.n_envs = int(np.prod(self.batch_shape))
+        self.device = torch.device(device)
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self.env = gym.make_vec(env_id, num_envs=self.n_envs, vectorization_mode="sync")
+        self.low = torch.as_tensor(self.env.single_action_space.low, dtype=torch.float32)
+        self.high = torch.as_tensor(self.env.single_action_space.high, dtype=torch.float32)
+        self.norm = norm
+        self.max_steps = max_steps
+        self.done = torch.ones(self.batch_shape, dtype=torch.bool)
+        self.steps = torch.zeros(self.batch_shape, dtype=torch.long)
+        self._obs = None
+
+    def _to_obs(self, raw: np.ndarray) -> torch.Tensor:
+        return self.norm(torch.as_tensor(raw)).reshape(*self.batch_shape, -1).to(self.device)
+
+    def observation(self) -> torch.Tensor:
+        return self._obs
+
+    def reset(self, generator: torch.Generator | None = None) -> torch.Tensor:
+        seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator)) if generator is not None else None
+        raw, _ = self.env.reset(seed=seed)
+        self.done.zero_()
+        self.steps.zero_()
+        self._obs = self._to_obs(raw)
+        return self._obs
+
+    def step(self, actions: torch.Tensor):
+        running = ~self.done
+        a = torch.maximum(torch.minimum(actions.reshape(self.n_envs, -1).cpu().float(), self.high), self.low)
+        raw, reward, term, trunc, _ = self.env.step(a.numpy())
+        shape = self.batch_shape
+        reward = torch.as_tensor(np.asarray(reward, dtype=np.float32)).reshape(shape)
+        term = torch.as_tensor(np.asarray(term)).reshape(shape) & running
+        self.steps = self.steps + running.long()
+        cap = self.steps >= self.max_steps if self.max_steps else torch.zeros_like(term)
+        trunc = (torch.as_tensor(np.asarray(trunc)).reshape(shape) | cap) & running & ~term
+        self.done = self.done | term | trunc
+        self._obs = self._to_obs(raw)
+        dev = self.device
+        return self._obs, torch.where(running, reward, 0.0).to(dev), term.to(dev), trunc.to(dev)
+
+    def close(self) -> None:
+        self.env.close()
