@@ -128,7 +128,7 @@ def evaluate(
     task = dataset.task
     if task.family == "mujoco":
         return _evaluate_gaussian(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=dev,
-                                  max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps)
+                                  max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, on_step=on_step)
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
     per_chunk = max(1, max_envs // n_episodes)
@@ -155,7 +155,7 @@ OBS_NORMS = ("auto", "dataset", "warmup")
 
 
 def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int, n_episodes: int, seed: int, device,
-                       max_steps: int | None, obs_norm: str, warmup_steps: int) -> CellResult:
+                       max_steps: int | None, obs_norm: str, warmup_steps: int, on_step=None) -> CellResult:
     """Continuous control: Gaussian learners (MLP mean + state-independent log-std), actions sampled
     from Normal(mean, exp(log_std)) and clipped to the action bounds."""
     from distillhub.envs.mujoco import RunningNorm
@@ -198,7 +198,7 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
                            max_steps=warmup_steps, sample=gaussian, norm=norm)
             norm.frozen = True
         s = score_policies(batch.forward, task, n_learners, n_episodes, generator=g_ep, device=device,
-                           max_steps=max_steps, sample=gaussian, norm=norm)
+                           max_steps=max_steps, sample=gaussian, norm=norm, on_step=on_step)
     return CellResult(dataset.name, dist.name, n_learners, n_episodes, seed, batch.unsort(s).cpu().double().numpy(),
                       time.perf_counter() - start, str(device), [str(x) for x in specs], note)
 

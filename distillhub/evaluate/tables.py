@@ -47,9 +47,15 @@ def evaluate_table(
     bar = _bar(len(datasets) * (len(dists) + random_agent), "evaluating", progress)
     for ds in datasets:
         for dist in dists:
-            bar.set_postfix_str(f"{ds.name} / {dist.name}")
+            label = f"{ds.name} / {dist.name}"
+            bar.set_postfix_str(label)
+
+            def on_step(t: int, running: int, label=label) -> None:
+                if t % 25 == 0:
+                    bar.set_postfix_str(f"{label}: step {t}, {running} episodes running", refresh=False)
+
             rows.append(evaluate(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device,
-                                 max_steps=max_steps, obs_norm=obs_norm).row())
+                                 max_steps=max_steps, obs_norm=obs_norm, on_step=on_step if progress else None).row())
             bar.update(1)
         if random_agent:
             rows.append(evaluate_random(ds.task, n_agents=n_learners, n_episodes=n_episodes, seed=seed, device=device,
