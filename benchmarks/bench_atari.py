@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from distillhub.evaluate.core import _atari_batch, cell_seeds, score_policies
+from distillhub.evaluate.core import _atari_batch, cell_seeds
 from distillhub.learners.distributions import get_distribution
 from distillhub.registry import load_dataset
 
@@ -45,17 +45,24 @@ def main() -> None:
         rows.append({"what": f"init {n} learners (rep {rep})", "seconds": t1 - t0, "per learner": (t1 - t0) / n})
         rows.append({"what": f"train {n} learners one step (rep {rep})", "seconds": t2 - t1, "per learner": (t2 - t1) / n})
         rows.append({"what": f"init + train (rep {rep})", "seconds": t2 - t0, "per learner": (t2 - t0) / n})
+    from distillhub.evaluate.rollout import sample_actions
+
     g_ep = torch.Generator().manual_seed(cell_seeds(0)[1])
-    start = time.perf_counter()
+    t0 = time.perf_counter()
+    env = ds.task.batched_env((n, 1), max_steps=args.steps + 1)
+    obs = env.reset(g_ep)
+    t1 = time.perf_counter()
     with torch.no_grad():
-        score_policies(trained.forward, ds.task, n, 1, generator=g_ep, max_steps=args.steps)
-    play = time.perf_counter() - start
-    rows.append({"what": f"play {n} x {args.steps} agent steps", "seconds": play, "per learner": None})
+        for _ in range(args.steps):
+            obs, _, _, _ = env.step(sample_actions(trained.forward(obs), g_ep))
+    t2 = time.perf_counter()
+    env.close()
+    rows.append({"what": f"create {n} emulators + no-op resets", "seconds": t1 - t0, "per learner": None})
+    rows.append({"what": f"play {n} x {args.steps} agent steps", "seconds": t2 - t1, "per learner": None})
     df = pd.DataFrame(rows)
     print(f"{ds.name}, torch {torch.__version__}, {torch.get_num_threads()} threads")
     print(df.to_string(index=False, float_format=lambda v: f"{v:.4f}"))
-    print(f"agent-steps per second while {n} learners play: {n * args.steps / play:.0f} "
-          "(includes creating the emulators and the no-op resets)")
+    print(f"agent-steps per second while {n} learners play: {n * args.steps / (t2 - t1):.0f}")
 
 
 if __name__ == "__main__":
