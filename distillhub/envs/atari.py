@@ -15,7 +15,28 @@ import torch
 
 from distillhub.errors import DistillhubError
 
-__all__ = ["BatchedAtari", "PAPER_SETTINGS", "ale_game_id"]
+__all__ = ["BatchedAtari", "PAPER_SETTINGS", "ale_game_id", "make_reference_env", "PIPELINES"]
+
+PIPELINES = {
+    "ale-vector": "ale-py AtariVectorEnv (C++ threads) with the paper's settings",
+    "gymnasium": "gymnasium AtariPreprocessing(scale_obs=True) + FrameStackObservation(4) on <Game>NoFrameskip-v4",
+}
+
+
+def make_reference_env(game: str, *, noop_max: int = 30):
+    """The reference pipeline: gymnasium's ``AtariPreprocessing`` + ``FrameStackObservation(4)`` on
+    ``<Game>NoFrameskip-v4`` (zero-padded frame stack at reset, unlike ale-py's repeat-padding)."""
+    try:
+        import ale_py
+        import gymnasium as gym
+        from gymnasium.wrappers import AtariPreprocessing, FrameStackObservation
+    except ImportError:
+        raise DistillhubError('Atari needs ale-py and opencv: pip install "distillhub[atari]"') from None
+    gym.register_envs(ale_py)
+    env = gym.make(f"{game}NoFrameskip-v4")
+    env = AtariPreprocessing(env, noop_max=noop_max, frame_skip=4, screen_size=84, grayscale_obs=True,
+                             scale_obs=True, terminal_on_life_loss=False)
+    return FrameStackObservation(env, 4)
 
 PAPER_SETTINGS: dict[str, Any] = {
     "frameskip": 4, "maxpool": True, "noop_max": 30, "img_height": 84, "img_width": 84, "grayscale": True,
@@ -41,26 +62,34 @@ class BatchedAtari:
     supports_reorder = False
 
     def __init__(self, game: str, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int = 27_000,
-                 num_threads: int = 0, noop_max: int = 30) -> None:
-        try:
-            from ale_py.vector_env import AtariVectorEnv
-        except ImportError:
-            raise DistillhubError('Atari needs ale-py: pip install "distillhub[atari]"') from None
+                 num_threads: int = 0, noop_max: int = 30, pipeline: str = "ale-vector") -> None:
+        if pipeline not in PIPELINES:
+            raise DistillhubError(f"unknown Atari pipeline `{pipeline}`; known: {', '.join(PIPELINES)}")
         self.batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
         self.n_envs = int(np.prod(self.batch_shape))
         self.device = torch.device(device)
         self.max_steps = max_steps
-        settings = {**PAPER_SETTINGS, "noop_max": noop_max}
-        self.env = AtariVectorEnv(ale_game_id(game), self.n_envs, num_threads=num_threads,
-                                  max_num_frames_per_episode=max_steps * 4 + 4 * noop_max + 8, **settings)
+        self.pipeline = pipeline
+        if pipeline == "gymnasium":
+            import gymnasium as gym
+
+            self.env = gym.vector.SyncVectorEnv([lambda: make_reference_env(game, noop_max=noop_max)] * self.n_envs)
+        else:
+            try:
+                from ale_py.vector_env import AtariVectorEnv
+            except ImportError:
+                raise DistillhubError('Atari needs ale-py: pip install "distillhub[atari]"') from None
+            settings = {**PAPER_SETTINGS, "noop_max": noop_max}
+            self.env = AtariVectorEnv(ale_game_id(game), self.n_envs, num_threads=num_threads,
+                                      max_num_frames_per_episode=max_steps * 4 + 4 * noop_max + 8, **settings)
         self.n_actions = int(self.env.single_action_space.n)
         self.done = torch.ones(self.batch_shape, dtype=torch.bool, device=self.device)
         self.steps = torch.zeros(self.batch_shape, dtype=torch.long, device=self.device)
         self._obs: torch.Tensor | None = None
 
     def _to_obs(self, raw: np.ndarray) -> torch.Tensor:
-        t = torch.from_numpy(raw).to(self.device).reshape(*self.batch_shape, 4, 84, 84)
-        return t.float().div_(255.0)
+        t = torch.from_numpy(np.asarray(raw)).to(self.device).reshape(*self.batch_shape, 4, 84, 84)
+        return t if self.pipeline == "gymnasium" else t.float().div_(255.0)  # gymnasium's frames are scaled already
 
     def observation(self) -> torch.Tensor:
         return self._obs

@@ -66,6 +66,7 @@ class Task:
             from distillhub.envs.atari import BatchedAtari
 
             return BatchedAtari(self.env_id[: -len("NoFrameskip-v4")], batch_shape, device=device,
+                                pipeline=self.env_kwargs.get("pipeline", "ale-vector"),
                                 **({"max_steps": max_steps} if max_steps else {}))
         if self.family == "mujoco":
             from distillhub.envs.mujoco import BatchedMuJoCo, RunningNorm
@@ -100,12 +101,17 @@ def cartpole_task(dims: int) -> Task:
     )
 
 
-def atari_task(game: str) -> Task:
+def atari_task(game: str, pipeline: str = "ale-vector") -> Task:
+    """``pipeline`` is the preprocessing implementation a dataset was made with: ``ale-vector`` or
+    ``gymnasium`` (the authors' AtariPreprocessing + FrameStackObservation); the evaluator uses it."""
     if game not in ATARI_ACTIONS:
         raise UnknownNameError("Atari game", game, ATARI_ACTIONS)
+    if pipeline not in ("ale-vector", "gymnasium"):
+        raise InvalidDatasetError(f"card field `task.env_kwargs.pipeline` must be ale-vector or gymnasium, got {pipeline!r}",
+                                  field="task.env_kwargs.pipeline")
     return Task(
-        name=game.lower(), env_id=f"{game}NoFrameskip-v4", obs_shape=(4, 84, 84), n_actions=ATARI_ACTIONS[game],
-        preprocessing=ATARI_PREPROCESSING,
+        name=game.lower(), env_id=f"{game}NoFrameskip-v4", env_kwargs={"pipeline": pipeline}, obs_shape=(4, 84, 84),
+        n_actions=ATARI_ACTIONS[game], preprocessing=ATARI_PREPROCESSING,
     )
 
 
@@ -146,7 +152,7 @@ def task_from_dict(d: dict[str, Any]) -> Task:
         kwargs = d.get("env_kwargs") or {}
         task = cartpole_task(kwargs.get("dims"))
     elif isinstance(env_id, str) and env_id.endswith("NoFrameskip-v4") and env_id[: -len("NoFrameskip-v4")] in ATARI_ACTIONS:
-        task = atari_task(env_id[: -len("NoFrameskip-v4")])
+        task = atari_task(env_id[: -len("NoFrameskip-v4")], (d.get("env_kwargs") or {}).get("pipeline", "ale-vector"))
     elif isinstance(env_id, str) and env_id.rsplit("-", 1)[0] in MUJOCO_V4 and env_id.rsplit("-", 1)[-1] in ("v4", "v5"):
         env, version = env_id.rsplit("-", 1)
         task = mujoco_task(env, version)

@@ -95,10 +95,11 @@ def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None) 
         return cartpole_task(x.shape[1] // 4)
     if x.dim() == 4 and tuple(x.shape[1:]) == (4, 84, 84) and y.dim() == 2:
         games = [g for g, n in ATARI_ACTIONS.items() if n == y.shape[1]]
+        # the authors made their datasets with gymnasium's AtariPreprocessing + FrameStackObservation
         if hint in games:
-            return atari_task(hint)
+            return atari_task(hint, "gymnasium")
         if len(games) == 1:
-            return atari_task(games[0])
+            return atari_task(games[0], "gymnasium")
         raise InvalidDatasetError(f"{where}: {y.shape[1]} actions fit {', '.join(games) or 'no known game'}; "
                                   "pass the task explicitly (--task spaceinvaders)", field="y")
     raise InvalidDatasetError(f"{where}; pass it explicitly (--task cartpole-3d)", field="x")
@@ -181,6 +182,8 @@ def import_legacy(
         x, y, lr = raw["x"].float(), raw["y"].float(), raw["inner_lr"].float().reshape(())
         task = task or _infer_task(x, y, path, hint)
         family = "atari" if len(task.obs_shape) == 3 else "cartpole"
+        if family == "atari":  # the authors' frames came from gymnasium's AtariPreprocessing pipeline
+            task = atari_task(task.env_id[: -len("NoFrameskip-v4")], "gymnasium")
     if k is not None and k != x.shape[0]:
         raise InvalidDatasetError(f"{path}: you said k = {k} but `x` holds {x.shape[0]} instances", field="k")
     url = source_url or (upstream or {}).get("url")
