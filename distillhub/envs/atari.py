@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from distillhub.envs.vector import VectorEpisodes
 from distillhub.errors import DistillhubError
 
 __all__ = ["BatchedAtari", "PAPER_SETTINGS", "ale_game_id", "make_reference_env", "PIPELINES"]
@@ -51,24 +52,16 @@ def ale_game_id(game: str) -> str:
     return {"ms_pacman": "ms_pacman"}.get(out, out)
 
 
-class BatchedAtari:
-    """``batch_shape`` Atari episodes (one per emulator) advanced together.
-
-    Like the cart-pole batch, each slot plays exactly one episode: once it ends, the slot stays
-    ``done`` and earns nothing (the emulator's auto-reset is ignored). ``max_steps`` truncates
-    every episode at that many agent steps.
-    """
-
-    supports_reorder = False
+class BatchedAtari(VectorEpisodes):
+    """``batch_shape`` Atari episodes (one per emulator) advanced together, through ale-py's
+    ``AtariVectorEnv`` (``pipeline="ale-vector"``) or gymnasium's reference wrappers
+    (``pipeline="gymnasium"``); ``max_steps`` counts agent steps."""
 
     def __init__(self, game: str, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int = 27_000,
                  num_threads: int = 0, noop_max: int = 30, pipeline: str = "ale-vector") -> None:
         if pipeline not in PIPELINES:
             raise DistillhubError(f"unknown Atari pipeline `{pipeline}`; known: {', '.join(PIPELINES)}")
-        self.batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
-        self.n_envs = int(np.prod(self.batch_shape))
-        self.device = torch.device(device)
-        self.max_steps = max_steps
+        super().__init__(batch_shape, device=device, max_steps=max_steps)
         self.pipeline = pipeline
         if pipeline == "gymnasium":
             import gymnasium as gym
@@ -83,37 +76,10 @@ class BatchedAtari:
             self.env = AtariVectorEnv(ale_game_id(game), self.n_envs, num_threads=num_threads,
                                       max_num_frames_per_episode=max_steps * 4 + 4 * noop_max + 8, **settings)
         self.n_actions = int(self.env.single_action_space.n)
-        self.done = torch.ones(self.batch_shape, dtype=torch.bool, device=self.device)
-        self.steps = torch.zeros(self.batch_shape, dtype=torch.long, device=self.device)
-        self._obs: torch.Tensor | None = None
 
     def _to_obs(self, raw: np.ndarray) -> torch.Tensor:
         t = torch.from_numpy(np.asarray(raw)).to(self.device).reshape(*self.batch_shape, 4, 84, 84)
         return t if self.pipeline == "gymnasium" else t.float().div_(255.0)  # gymnasium's frames are scaled already
 
-    def observation(self) -> torch.Tensor:
-        return self._obs
-
-    def reset(self, generator: torch.Generator | None = None) -> torch.Tensor:
-        seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator)) if generator is not None else None
-        raw, _ = self.env.reset(seed=seed)
-        self.done.zero_()
-        self.steps.zero_()
-        self._obs = self._to_obs(raw)
-        return self._obs
-
-    def step(self, actions: torch.Tensor):
-        running = ~self.done
-        a = actions.reshape(-1).to("cpu", torch.int64).numpy().astype(np.int32)
-        raw, reward, term, trunc, _ = self.env.step(a)
-        shape = self.batch_shape
-        reward = torch.from_numpy(np.asarray(reward, dtype=np.float32)).to(self.device).reshape(shape)
-        term = torch.from_numpy(np.asarray(term)).to(self.device).reshape(shape) & running
-        self.steps = self.steps + running.long()
-        trunc = (torch.from_numpy(np.asarray(trunc)).to(self.device).reshape(shape) | (self.steps >= self.max_steps)) & running & ~term
-        self.done = self.done | term | trunc
-        self._obs = self._to_obs(raw)
-        return self._obs, torch.where(running, reward, 0.0), term, trunc
-
-    def close(self) -> None:
-        self.env.close()
+    def _to_actions(self, actions: torch.Tensor) -> np.ndarray:
+        return actions.reshape(-1).to("cpu", torch.int64).numpy().astype(np.int32)

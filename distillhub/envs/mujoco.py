@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from distillhub.envs.vector import VectorEpisodes
 from distillhub.errors import DistillhubError
 
 __all__ = ["BatchedMuJoCo", "RunningNorm"]
@@ -45,10 +46,9 @@ class RunningNorm:
         return ((x.double() - self.mean) / torch.sqrt(self.var + EPS)).clamp(-CLIP, CLIP).float()
 
 
-class BatchedMuJoCo:
-    """``batch_shape`` MuJoCo episodes stepped together; one episode per slot, like the other batches."""
-
-    supports_reorder = False
+class BatchedMuJoCo(VectorEpisodes):
+    """``batch_shape`` MuJoCo episodes stepped together through gymnasium's vector API; actions are
+    clipped to the action bounds and observations normalised by ``norm``."""
 
     def __init__(self, env_id: str, batch_shape: tuple[int, ...] | int, *, norm: RunningNorm, device="cpu",
                  max_steps: int | None = None) -> None:
@@ -57,9 +57,7 @@ class BatchedMuJoCo:
             import mujoco  # noqa: F401
         except ImportError:
             raise DistillhubError('MuJoCo needs the mujoco package: pip install "distillhub[mujoco]"') from None
-        self.batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
-        self.n_envs = int(np.prod(self.batch_shape))
-        self.device = torch.device(device)
+        super().__init__(batch_shape, device=device, max_steps=max_steps)
         import warnings
 
         with warnings.catch_warnings():
@@ -68,39 +66,10 @@ class BatchedMuJoCo:
         self.low = torch.as_tensor(self.env.single_action_space.low, dtype=torch.float32)
         self.high = torch.as_tensor(self.env.single_action_space.high, dtype=torch.float32)
         self.norm = norm
-        self.max_steps = max_steps
-        self.done = torch.ones(self.batch_shape, dtype=torch.bool)
-        self.steps = torch.zeros(self.batch_shape, dtype=torch.long)
-        self._obs = None
 
     def _to_obs(self, raw: np.ndarray) -> torch.Tensor:
         return self.norm(torch.as_tensor(raw)).reshape(*self.batch_shape, -1).to(self.device)
 
-    def observation(self) -> torch.Tensor:
-        return self._obs
-
-    def reset(self, generator: torch.Generator | None = None) -> torch.Tensor:
-        seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator)) if generator is not None else None
-        raw, _ = self.env.reset(seed=seed)
-        self.done.zero_()
-        self.steps.zero_()
-        self._obs = self._to_obs(raw)
-        return self._obs
-
-    def step(self, actions: torch.Tensor):
-        running = ~self.done
-        a = torch.maximum(torch.minimum(actions.reshape(self.n_envs, -1).cpu().float(), self.high), self.low)
-        raw, reward, term, trunc, _ = self.env.step(a.numpy())
-        shape = self.batch_shape
-        reward = torch.as_tensor(np.asarray(reward, dtype=np.float32)).reshape(shape)
-        term = torch.as_tensor(np.asarray(term)).reshape(shape) & running
-        self.steps = self.steps + running.long()
-        cap = self.steps >= self.max_steps if self.max_steps else torch.zeros_like(term)
-        trunc = (torch.as_tensor(np.asarray(trunc)).reshape(shape) | cap) & running & ~term
-        self.done = self.done | term | trunc
-        self._obs = self._to_obs(raw)
-        dev = self.device
-        return self._obs, torch.where(running, reward, 0.0).to(dev), term.to(dev), trunc.to(dev)
-
-    def close(self) -> None:
-        self.env.close()
+    def _to_actions(self, actions: torch.Tensor) -> np.ndarray:
+        a = actions.reshape(self.n_envs, -1).cpu().float()
+        return torch.maximum(torch.minimum(a, self.high), self.low).numpy()
