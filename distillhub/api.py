@@ -12,7 +12,8 @@ import torch
 from distillhub.dataset import Dataset
 from distillhub.envs.tasks import Task
 from distillhub.errors import DistillhubError
-from distillhub.evaluate.core import cell_seeds, score_policies
+from distillhub.evaluate.core import cell_seeds
+from distillhub.evaluate.rollout import run_episodes
 from distillhub.evaluate.stats import summarize
 from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table
 from distillhub.registry import load_dataset
@@ -66,8 +67,6 @@ def score(
             return model(obs.reshape(-1, *task.obs_shape)).reshape(*obs.shape[:2], task.n_actions)
 
         env = task.batched_env((1, episodes), device=device)
-        from distillhub.evaluate.rollout import run_episodes
-
         with torch.no_grad():
             returns = run_episodes(policy, env, g)[0].double().cpu().numpy()
         s = summarize(returns, seed=seed)
@@ -93,5 +92,3 @@ def evaluate_grid_df(dataset, grid: str = "L=0..5,h=32..256", *, act: str = "tan
     return evaluate_arch_grid(_as_dataset(dataset), grid, base=LearnerSpec(act=act), n_learners=n_learners,
                               n_episodes=n_episodes, seed=seed, device=device)
 
-
-del score_policies  # re-exported through distillhub.evaluate
