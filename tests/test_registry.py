@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,16 +16,13 @@ from distillhub.registry import bundled_path, load_dataset
 from distillhub.registry.hub import list_datasets, pull, remove, search, show, verify
 from distillhub.registry.index import index_dir, load_index, read_index_card, resolve
 
+try:
+    from clitools import run_cli as _cli
+except ImportError:  # run from the project root as a package
+    from tests.clitools import run_cli as _cli
+
 ROOT = Path(__file__).resolve().parents[1]
 CARDS = sorted((ROOT / "cards").glob("*/*.md"))
-
-
-def _cli(*args, env=None, check=True):
-    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=300,
-                          cwd=ROOT, env={**os.environ, **(env or {})})
-    if check:
-        assert proc.returncode == 0, proc.stderr[-2000:]
-    return proc
 
 
 # ------------------------------------------------------------------------------------------ contract

@@ -3,12 +3,9 @@ real huggingface_hub client (no monkeypatched download functions)."""
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import socket
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,6 +14,11 @@ from distillhub.card import parse_card, render_card
 from distillhub.dataset import sha256_file
 from distillhub.errors import SourceUnavailableError
 from distillhub.registry.hub import pull
+
+try:
+    from clitools import run_cli as _cli
+except ImportError:  # run from the project root as a package
+    from tests.clitools import run_cli as _cli
 
 try:
     from servers import FileServer, HubServer
@@ -34,14 +36,6 @@ def hf_env(tmp_path, monkeypatch):
     for k, v in env.items():
         monkeypatch.setenv(k, v)
     return env
-
-
-def _cli(*args, env=None, check=True):
-    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=300,
-                          cwd=ROOT, env={**os.environ, **(env or {})})
-    if check:
-        assert proc.returncode == 0, proc.stderr[-2000:]
-    return proc
 
 
 def _index_with(tmp_path: Path, name: str, mutate) -> Path:
