@@ -83,13 +83,15 @@ def _checked(datasets: Sequence[Dataset], env: str | Task | None) -> list[Datase
 
 
 def evaluate_df(datasets, distributions=("lambda",), *, n_learners: int = 100, n_episodes: int = 100, seed: int = 0,
-                device: str = "cpu", env: str | Task | None = None) -> pd.DataFrame:
+                device: str = "cpu", env: str | Task | None = None, precision: str = "float32",
+                pipeline: str | None = None) -> pd.DataFrame:
     """The evaluator's rows (dataset x distribution) as a DataFrame. ``env`` (``Hopper-v4``) names the
-    environment to score in; it must be each dataset's own."""
+    environment to score in; it must be each dataset's own. For Atari, ``precision="bfloat16"`` and
+    ``pipeline="ale-vector"`` play faster (as ``distillhub eval --precision/--pipeline``)."""
     if isinstance(datasets, (str, os.PathLike, Dataset)):
         datasets = [datasets]
     return evaluate_table(_checked([_as_dataset(d) for d in datasets], env), list(distributions), n_learners=n_learners,
-                          n_episodes=n_episodes, seed=seed, device=device)
+                          n_episodes=n_episodes, seed=seed, device=device, precision=precision, pipeline=pipeline)
 
 
 def evaluate_grid_df(dataset, grid: str = "L=0..5,h=32..256", *, act: str = "tanh", n_learners: int = 100,

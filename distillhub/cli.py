@@ -90,6 +90,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--obs-norm", choices=["auto", "dataset", "warmup"], default="auto",
                    help="MuJoCo observation normalisation: the dataset's frozen obs_mean/obs_var, or estimated by a "
                    "warm-up with a running normaliser (needed for the authors' files, which lack them)")
+    e.add_argument("--precision", choices=["float32", "bfloat16"], default="float32",
+                   help="dtype the trained Atari learners play in (default: float32). bfloat16 plays about 1.5x "
+                   "faster on a CPU with bfloat16 units (the CNN reads half the memory); the action probabilities "
+                   "move by about 0.0004 in total variation, so scores agree within their noise. Training is "
+                   "float32 either way")
+    e.add_argument("--pipeline", choices=["dataset", "ale-vector", "gymnasium"], default="dataset",
+                   help="Atari preprocessing to play on (default: the one the dataset's card records). The two "
+                   "give the same frames except right after a reset; ale-vector steps the emulators in C++ "
+                   "threads alongside the CNN, so it plays a gymnasium-made dataset (the authors') faster")
     output_args(e)
 
     t = sub.add_parser("table", help="run an experiment definition from eval/ and write its table",
@@ -209,7 +218,7 @@ def _emit(text: str, args: argparse.Namespace) -> None:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from distillhub.envs.tasks import task_for_env
-    from distillhub.evaluate.core import scoring_task
+    from distillhub.evaluate.core import play_dtype, play_task, scoring_task
     from distillhub.evaluate.tables import brief, evaluate_arch_grid, evaluate_table, render
     from distillhub.learners.distributions import get_distribution, parse_arch_grid
     from distillhub.learners.spec import LearnerSpec
@@ -220,11 +229,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     def load_all():
         datasets = [load_dataset(d, mirror=args.mirror) for d in args.datasets]
-        for ds in datasets:  # refuse a foreign --env before running anything
+        for ds in datasets:  # refuse a foreign --env or an option the dataset cannot take before running anything
             scoring_task(ds, env)
+            play_dtype(args.precision, ds)
+            play_task(ds, args.pipeline)
         return datasets
 
     if args.arch_grid:
+        if args.precision != "float32" or args.pipeline != "dataset":
+            raise InvalidSpecError("--precision and --pipeline are for Atari datasets, whose learner is fixed "
+                                   "(alpha_a); --arch-grid evaluates MLP learners: drop one of them")
         grid = parse_arch_grid(args.arch_grid)
         base = LearnerSpec(act=args.act)
         datasets = load_all()
@@ -247,7 +261,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         datasets = load_all()
         long = evaluate_table(datasets, dists, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
                               device=args.device, random_agent=args.random_agent, progress=progress,
-                              max_steps=args.max_steps, obs_norm=args.obs_norm)
+                              max_steps=args.max_steps, obs_norm=args.obs_norm, precision=args.precision,
+                              pipeline=args.pipeline)
         wide = None
     if args.format == "table":
         text = brief(long).to_string(index=False) + "\n"

@@ -116,8 +116,8 @@ def test_pipelined_rollout_gives_the_unpipelined_returns(shape, pipeline):
     assert torch.equal(g0, g1)
 
 
-def test_lane_errors_reach_the_caller():
-    """A policy failing in a lane thread raises in ``run_episodes``; the other lane is stopped."""
+def test_policy_errors_reach_the_caller():
+    """A policy failing mid-way through a pipelined rollout raises in ``run_episodes``, and the env stays usable."""
     from distillhub.evaluate.rollout import run_episodes
 
     calls = []
@@ -133,3 +133,57 @@ def test_lane_errors_reach_the_caller():
         run_episodes(policy_rows, env, torch.Generator().manual_seed(0), policy_rows=policy_rows)
     env.close()
     assert len(calls) < 100
+
+
+def _tv_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return (a.softmax(-1) - b.softmax(-1)).abs().sum(-1) / 2
+
+
+@pytest.mark.parametrize("level", [0, 2])
+def test_bfloat16_learners_play_like_float32_ones(level):
+    """``CNNBatch.cast(torch.bfloat16)``: float32 logits out, action probabilities within a small
+    total-variation distance of float32's on real frames, and the pipelined rollout still matches its
+    own plain loop slot for slot."""
+    from distillhub.evaluate.rollout import run_episodes, sample_actions
+    from distillhub.learners.cnn import CNNBatch
+    from distillhub.learners.spec import LearnerSpec
+
+    g = torch.Generator().manual_seed(3)
+    enc = {}
+    if level:
+        donor = CNNBatch.init([LearnerSpec()], 18, torch.Generator().manual_seed(4))
+        enc = {f"encoder.conv{i}.{k}": donor.params[2 * i + j][0] for i in range(level) for j, k in enumerate(("weight", "bias"))}
+    batch = CNNBatch.init([LearnerSpec(gain=v) for v in (1.0, 2.0, 4.0)], 18, g, level=level, encoder=enc)
+    x, y = torch.rand(5, 4, 84, 84, generator=g), 3 * torch.randn(5, 18, generator=g)
+    trained = batch.trained(x, y, 0.3)
+    low = trained.cast(torch.bfloat16)
+    assert trained.cast(torch.float32) is trained
+    assert all(p.dtype == torch.bfloat16 for p in low.params) and all(v.dtype == torch.bfloat16 for v in low.encoder.values())
+    env = BatchedAtari("Centipede", (3, 1), max_steps=1000)
+    obs = env.reset(torch.Generator().manual_seed(0))
+    tv = []
+    with torch.no_grad():
+        for _ in range(30):
+            hi, lo = trained.forward(obs), low.forward(obs)
+            assert lo.dtype == torch.float32 and lo.shape == hi.shape == (3, 1, 18)
+            assert hi.std() > 0.5  # logits far enough from uniform that rounding could show
+            tv.append(_tv_distance(hi, lo))
+            obs, *_ = env.step(sample_actions(hi, g))
+    env.close()
+    tv = torch.stack(tv)
+    assert 0 < tv.mean() < 0.01 and tv.max() < 0.05, (tv.mean(), tv.max())
+    returns = []
+    with torch.no_grad():
+        for pipelined in (False, True):
+            env = BatchedAtari("Centipede", (3, 1), max_steps=30)
+            g_ep = torch.Generator().manual_seed(9)
+            if pipelined:
+                returns.append(run_episodes(low.forward, env, g_ep, policy_rows=low.forward_rows))
+            else:
+                o, total = env.reset(g_ep), torch.zeros(3, 1)
+                while not env.done.all():
+                    o, r, _, _ = env.step(sample_actions(low.forward(o), g_ep))
+                    total += r
+                returns.append(total)
+            env.close()
+    assert torch.equal(returns[0], returns[1])

@@ -60,6 +60,11 @@ CASES = {
     "bad-arch-grid": (["eval", "{d}/good.pt", "--arch-grid", "L=5..0", *FAST], "arch-grid"),
     "empty-file": (["import", "{d}/empty.pt", "-o", "{d}/out-empty"], "empty.pt"),
     "bad-option-value": (["eval", "{d}/good.pt", "--agents", "0", "--no-progress"], "--agents"),
+    "precision-not-atari": (["eval", "cartpole-2d-k3", "--precision", "bfloat16", *FAST], "--precision bfloat16 is for Atari"),
+    "pipeline-not-atari": (["eval", "cartpole-2d-k3", "--pipeline", "ale-vector", *FAST], "--pipeline ale-vector is for Atari"),
+    "precision-arch-grid": (["eval", "cartpole-2d-k3", "--arch-grid", "L=1,h=8", "--precision", "bfloat16", *FAST],
+                            "--arch-grid evaluates MLP learners"),
+    "bad-precision": (["eval", "cartpole-2d-k3", "--precision", "float16", *FAST], "--precision"),
 }
 XFAIL: dict[str, str] = {}
 

@@ -173,3 +173,26 @@ def test_mujoco_statistics_are_validated():
     ds.extras["obs_mean"] = torch.full((11,), float("nan"))
     with pytest.raises(InvalidDatasetError, match="NaN"):
         ds.validate()
+
+
+@needs_ref
+def test_atari_play_options_precision_and_pipeline(cp2d):
+    """``precision="bfloat16"`` and ``pipeline="ale-vector"`` on the published (gymnasium-made)
+    Centipede level-2 set: recorded in the note, deterministic, and refused on a cart-pole dataset
+    with a line that names the option."""
+    pytest.importorskip("ale_py")
+    from distillhub.errors import DistillhubError
+
+    ref = REF.parent / "Atari/Centipede/l2"
+    ds = import_legacy(ref / "distiller_sd.pt", encoder=ref / "encoder_sd.pt")
+    assert ds.task.env_kwargs["pipeline"] == "gymnasium"
+    kw = dict(n_learners=2, n_episodes=1, seed=0, max_steps=40)
+    fast = evaluate(ds, "lambda", precision="bfloat16", pipeline="ale-vector", **kw)
+    assert "bfloat16" in fast.note and "played on the ale-vector pipeline" in fast.note and "gymnasium" in fast.note
+    assert np.array_equal(fast.scores, evaluate(ds, "lambda", precision="bfloat16", pipeline="ale-vector", **kw).scores)
+    assert "pipeline" not in evaluate(ds, "lambda", pipeline="gymnasium", **kw).note  # the card's own: no override
+    with pytest.raises(DistillhubError, match="--precision must be one of"):
+        evaluate(ds, "lambda", precision="float16", **kw)
+    for option in ({"precision": "bfloat16"}, {"pipeline": "ale-vector"}):
+        with pytest.raises(DistillhubError, match=f"--{next(iter(option))} .* is for Atari datasets"):
+            evaluate(cp2d, "lambda", n_learners=2, n_episodes=1, **option)

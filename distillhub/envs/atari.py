@@ -8,6 +8,7 @@ reward clipping (the score is the raw game score).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,7 +77,9 @@ class BatchedAtari(VectorEpisodes):
     ``recv`` step one at a time: the C++ threads step a part between its ``send`` and its ``recv``,
     so a rollout can compute one half's actions while the other half's emulators run
     (``run_episodes`` does). Slot ``s`` (row-major) is seeded ``seed + s``, as in one vector env
-    over all slots, so the split changes no result. With ``gymnasium`` there is one part, one
+    over all slots, so the split changes no result. Each part has ``num_threads`` C++ threads
+    (default: the cores shared between the parts; one each on 2 cores, where more made the pipelined
+    play slower). With ``gymnasium`` there is one part, one
     ``SyncVectorEnv`` that steps in ``recv``: its Python wrappers hold the GIL, so a second part
     stepped in a second thread would not run alongside the first one's CNN (measured slower)."""
 
@@ -99,10 +102,11 @@ class BatchedAtari(VectorEpisodes):
             settings = {**PAPER_SETTINGS, "noop_max": noop_max}
 
             def make(k: int):
-                return AtariVectorEnv(ale_game_id(game), k, num_threads=num_threads,
+                return AtariVectorEnv(ale_game_id(game), k, num_threads=num_threads or threads,
                                       max_num_frames_per_episode=max_steps * 4 + 4 * noop_max + 8, **settings)
         slots = np.arange(self.n_envs).reshape(self.batch_shape)
         groups = _halves(self.batch_shape) if pipeline == "ale-vector" else [(tuple(slice(None) for _ in slots.shape), 0)]
+        threads = max(1, (os.cpu_count() or 1) // len(groups))  # ale-vector's default: the cores shared by the parts
         self.parts = [EmulatorPart(index, axis, slots[index].shape, slots[index].reshape(-1), make(slots[index].size))
                       for index, axis in groups]
         self.env = self.parts[0].env

@@ -20,7 +20,10 @@ from distillhub.learners.distributions import Distribution, get_distribution
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import LearnerBatch
 
-__all__ = ["RANDOM_AGENT", "CellResult", "cell_seeds", "evaluate", "evaluate_random", "score_policies", "scoring_task"]
+__all__ = [
+    "PRECISIONS", "RANDOM_AGENT", "CellResult", "cell_seeds", "evaluate", "evaluate_random", "play_dtype", "play_task",
+    "score_policies", "scoring_task",
+]
 
 RANDOM_AGENT = "random-agent"
 ROW_FIELDS = (
@@ -146,6 +149,8 @@ def evaluate(
     obs_norm: str = "auto",
     warmup_steps: int = 1000,
     env: str | Task | None = None,
+    precision: str = "float32",
+    pipeline: str | None = None,
 ) -> CellResult:
     """Score ``n_learners`` learners from ``distribution``, each trained one step on ``dataset``.
 
@@ -153,14 +158,19 @@ def evaluate(
     same learners on every device), trained together, and each runs ``n_episodes`` episodes with
     sampled actions. Learners are processed in chunks of at most ``max_envs`` episodes at a time.
     ``env`` names the environment to score in; it must be the dataset's own (see :func:`scoring_task`).
+    ``precision`` is the dtype the trained learners play in: ``float32``, or ``bfloat16`` for Atari
+    (training stays float32; see ``CNNBatch.cast`` for how little the action probabilities move).
+    ``pipeline`` plays an Atari dataset on another preprocessing pipeline than its card's (see
+    :func:`play_task`).
     """
     scoring_task(dataset, env)
+    dtype = play_dtype(precision, dataset)
+    task = play_task(dataset, pipeline)
     dist = get_distribution(distribution) if isinstance(distribution, str) else distribution
     dev = _device(device)
     init_seed, episode_seed = cell_seeds(seed)
     g_init = torch.Generator().manual_seed(init_seed)
     g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
-    task = dataset.task
     if task.family == "mujoco":
         return _evaluate_gaussian(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=dev,
                                   max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, on_step=on_step)
@@ -175,18 +185,61 @@ def evaluate(
         else:
             batch = LearnerBatch.init(chunk, task.obs_dim, task.n_actions, g_init, device=dev)
         trained = dataset.train(batch)
+        if dtype != torch.float32:
+            trained = trained.cast(dtype)
         with torch.no_grad():
             s = score_policies(trained.forward, task, len(chunk), n_episodes, generator=g_ep, device=dev, on_step=on_step,
                                max_steps=max_steps)
         scores.append(trained.unsort(s).cpu())
     seconds = time.perf_counter() - start
+    notes = [dist.note, f"learners play in {precision} (trained in float32)" * (dtype != torch.float32)]
+    if task is not dataset.task:
+        notes.append(f"played on the {task.env_kwargs['pipeline']} pipeline; the dataset was made with "
+                     f"{dataset.task.env_kwargs.get('pipeline', 'ale-vector')}")
+    note = "; ".join(n for n in notes if n)
     return CellResult(
         dataset.name, dist.name, n_learners, n_episodes, seed,
-        torch.cat(scores).double().numpy(), seconds, str(dev), [str(s) for s in specs], dist.note,
+        torch.cat(scores).double().numpy(), seconds, str(dev), [str(s) for s in specs], note,
     )
 
 
+def play_task(dataset: Dataset, pipeline: str | None = None) -> Task:
+    """The task ``dataset``'s learners play: its own, or for an Atari dataset the same game through
+    ``pipeline`` (``ale-vector`` or ``gymnasium``; ``None`` or ``dataset``: the card's). The two
+    pipelines give the same frames except right after a reset (gymnasium zero-pads the frame stack,
+    ale-vector repeats the first frame), and ale-vector steps its emulators in C++ threads, so it plays
+    a gymnasium-made dataset faster."""
+    own = dataset.task
+    if pipeline in (None, "dataset"):
+        return own
+    from distillhub.envs.atari import PIPELINES
+    from distillhub.envs.tasks import atari_task
+
+    if pipeline not in PIPELINES:
+        raise DistillhubError(f"--pipeline must be dataset, {' or '.join(PIPELINES)}; got `{pipeline}`")
+    if own.family != "atari":
+        raise DistillhubError(f"--pipeline {pipeline} is for Atari datasets; `{dataset.name}` is a {own.family} "
+                              "dataset: drop --pipeline")
+    if own.env_kwargs.get("pipeline", "ale-vector") == pipeline:
+        return own
+    return atari_task(own.env_id.removesuffix("NoFrameskip-v4"), pipeline)
+
+
+def play_dtype(precision: str, dataset: Dataset) -> torch.dtype:
+    """The dtype ``dataset``'s learners play in for ``--precision``: float32, or bfloat16 on Atari."""
+    if precision not in PRECISIONS:
+        raise DistillhubError(f"--precision must be one of {', '.join(PRECISIONS)}, got `{precision}`")
+    if precision != "float32" and dataset.task.family != "atari":
+        raise DistillhubError(
+            f"--precision {precision} is for Atari datasets (the Nature CNN, whose inference it speeds up); "
+            f"`{dataset.name}` is a {dataset.task.family} dataset, whose small MLP learners play in float32: "
+            "drop --precision"
+        )
+    return PRECISIONS[precision]
+
+
 OBS_NORMS = ("auto", "dataset", "warmup")
+PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
 def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int, n_episodes: int, seed: int, device,

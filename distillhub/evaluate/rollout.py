@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import queue
-import threading
+import contextlib
 from collections.abc import Callable
 
 import torch
 
-__all__ = ["sample_actions", "run_episodes"]
+__all__ = ["run_episodes", "sample_actions"]
 
 
 def sample_actions(logits: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
@@ -35,19 +34,16 @@ def run_episodes(
     come first (a learner's score is the mean over its episodes, so order is irrelevant) and the
     forward pass only sees the running columns. ``on_step(t, running)`` reports progress.
 
-    An env with emulator ``parts`` that step on their own (``BatchedAtari``) is run in lanes, one
-    thread per part, each computing its part's actions with one torch thread and then waiting for its
-    emulators, so that one part's policy runs while the other part's emulators do (and no
-    multi-threaded torch op fights the emulator threads for the cores). That needs the default
-    ``sample`` and, where the parts are blocks of policies, ``policy_rows(obs, rows)``: the policies
-    ``rows`` alone on their observations; ``policy`` and ``policy_rows`` are then called from those
-    threads. The uniforms of a step are drawn for every slot at once, in the same order as the
-    one-thread loop, so the returns are the same, bit for bit where a slot's logits do not depend on
-    which other slots share the call (``CNNBatch.forward_rows``).
+    An env with emulator ``parts`` that step on their own (``BatchedAtari``) is pipelined: one part's
+    actions are computed while the other parts' emulators run (see ``_run_pipelined``). That needs
+    the default ``sample`` and, where the parts are blocks of policies, ``policy_rows(obs, rows)``:
+    the policies ``rows`` alone on their observations. The uniforms of a step are drawn for every slot
+    at once, in the same order as the plain loop, so the returns are the same, bit for bit where a
+    slot's logits do not depend on which other slots share the call (``CNNBatch.forward_rows``).
     """
     parts = getattr(env, "parts", None) or []
     if len(parts) > 1 and sample is sample_actions and (policy_rows is not None or all(p.axis == 1 for p in parts)):
-        return _run_lanes(policy, policy_rows, env, generator, on_step)
+        return _run_pipelined(policy, policy_rows, env, generator, on_step)
     if not getattr(env, "supports_reorder", True):
         compact_every = 0
     obs = env.reset(generator)
@@ -81,71 +77,63 @@ def run_episodes(
     return returns
 
 
-def _run_lanes(policy, policy_rows, env, generator: torch.Generator, on_step) -> torch.Tensor:
-    """``run_episodes`` with one thread per part of ``env`` ("lane"): each lane computes its part's
-    actions (one torch thread), sends them and waits for its emulators, so one lane's CNN runs while
-    the other's emulators do. The uniforms of step ``t`` are drawn for every slot at once by the first
-    lane that needs them, which is a lane still running after step ``t - 1``: they are drawn in order,
-    exactly when the one-thread loop draws them. A lane ends when its part's episodes have all ended.
-    ``on_step`` is called here, in step order, once every lane is past the step.
+def _run_pipelined(policy, policy_rows, env, generator: torch.Generator, on_step) -> torch.Tensor:
+    """``run_episodes`` over the emulator ``parts`` of ``env``, in this one thread: each part's actions
+    are computed and sent in turn, so the CNN of one part runs while the other parts' emulators step
+    in their C++ threads (``send`` returns at once; ``recv`` waits). Torch runs on one thread here,
+    leaving the other cores to the emulators. The uniforms of step ``t`` are drawn for every slot at
+    once by the first part to reach step ``t``: in order, exactly when the plain loop draws them, and
+    dropped once every part is past them. A part stops once its episodes have all ended.
+    ``on_step(t, running)`` is called once every part is past step ``t``.
     """
     env.reset(generator)
     returns = torch.zeros(env.batch_shape, device=env.device)
     if env.done.all():
         return returns
-    uniforms: list[torch.Tensor] = []
-    lock = threading.Lock()
-    stop = threading.Event()
-    events: queue.Queue = queue.Queue()
-
-    def uniforms_of(t: int, logits: torch.Tensor) -> torch.Tensor:
-        with lock:
-            while len(uniforms) < t:
-                uniforms.append(torch.rand((*env.batch_shape, logits.shape[-1]), generator=generator,
-                                           device=logits.device, dtype=logits.dtype))
-            return uniforms[t - 1]
-
-    def lane(k: int, part) -> None:
-        try:
-            torch.set_num_threads(1)
-            t = 0
-            while not stop.is_set() and (~env.done[part.index]).any():
-                t += 1
-                obs = env.part_observation(part)
-                logits = policy(obs) if part.axis == 1 else policy_rows(obs, part.index[0])
-                u = uniforms_of(t, logits)[part.index]
-                env.send(part, torch.argmax(logits - torch.log(-torch.log(u)), dim=-1))
-                returns[part.index] += env.recv(part)[1]
-                events.put((k, t, int((~env.done[part.index]).sum())))
-            events.put((k, None, None))
-        except BaseException as e:  # noqa: BLE001 (handed to the caller's thread, raised there)
-            events.put((k, None, e))
-
-    lanes = [threading.Thread(target=lane, args=(k, part), daemon=True) for k, part in enumerate(env.parts)]
-    for th in lanes:
-        th.start()
-    after: list[dict[int, int]] = [{} for _ in lanes]  # per lane: step -> its running slots after it
-    last: list[int | None] = [None] * len(lanes)  # a finished lane's last step
-    error = None
+    parts = list(env.parts)
+    uniforms: dict[int, torch.Tensor] = {}
+    drawn = 0
+    step = {id(p): 0 for p in parts}  # the steps each part has sent
+    after: dict[int, dict[int, int]] = {id(p): {} for p in parts}  # part -> step -> its running slots after it
     reported = 0
+
+    def launch(part) -> None:
+        nonlocal drawn
+        t = step[id(part)] = step[id(part)] + 1
+        obs = env.part_observation(part)
+        logits = policy(obs) if part.axis == 1 else policy_rows(obs, part.index[0])
+        while drawn < t:
+            drawn += 1
+            uniforms[drawn] = torch.rand((*env.batch_shape, logits.shape[-1]), generator=generator,
+                                         device=logits.device, dtype=logits.dtype)
+        u = uniforms[t][part.index]
+        env.send(part, torch.argmax(logits - torch.log(-torch.log(u)), dim=-1))
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    in_flight = []
     try:
-        while any(e is None for e in last):
-            k, t, value = events.get()
-            if t is None:
-                last[k] = max(after[k], default=0)
-                error = error or value
-                if error is not None:
-                    stop.set()
-            else:
-                after[k][t] = value
-            while on_step is not None and error is None and any(reported + 1 in a for a in after) and all(
-                    reported + 1 in a or (e is not None and e <= reported) for a, e in zip(after, last)):
+        for part in parts:
+            if (~env.done[part.index]).any():
+                launch(part)
+                in_flight.append(part)
+        while in_flight:
+            part = in_flight.pop(0)
+            returns[part.index] += env.recv(part)[1]
+            running = int((~env.done[part.index]).sum())
+            after[id(part)][step[id(part)]] = running
+            if running:
+                launch(part)
+                in_flight.append(part)
+            done_with = min((step[id(p)] - 1 for p in in_flight), default=drawn)  # every part is past this step
+            for t in [t for t in uniforms if t <= done_with]:
+                del uniforms[t]
+            while on_step is not None and reported < done_with:
                 reported += 1
-                on_step(reported, sum(a.get(reported, 0) for a in after))
+                on_step(reported, sum(a.get(reported, 0) for a in after.values()))
     finally:
-        stop.set()
-        for th in lanes:
-            th.join()
-    if error is not None:
-        raise error
+        torch.set_num_threads(threads)
+        for part in in_flight:  # a failed policy: take the steps already sent, so the env stays usable
+            with contextlib.suppress(Exception):  # the policy's error is the one to report
+                env.recv(part)
     return returns

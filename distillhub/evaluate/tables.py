@@ -15,7 +15,7 @@ from tqdm.auto import tqdm
 from distillhub.dataset import Dataset
 from distillhub.envs.tasks import parse_task
 from distillhub.errors import DistillhubError, InvalidSpecError, UnknownNameError
-from distillhub.evaluate.core import RANDOM_AGENT, evaluate, evaluate_random
+from distillhub.evaluate.core import RANDOM_AGENT, evaluate, evaluate_random, play_task
 from distillhub.learners.distributions import Distribution, get_distribution, grid_distributions, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
 
@@ -40,6 +40,8 @@ def evaluate_table(
     progress: bool = False,
     max_steps: int | None = None,
     obs_norm: str = "auto",
+    precision: str = "float32",
+    pipeline: str | None = None,
 ) -> pd.DataFrame:
     """One row per (dataset, distribution) cell, plus one random-agent row per dataset if asked."""
     dists = [get_distribution(d) if isinstance(d, str) else d for d in distributions]
@@ -55,10 +57,11 @@ def evaluate_table(
                     bar.set_postfix_str(f"{label}: step {t}, {running} episodes running", refresh=False)
 
             rows.append(evaluate(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device,
-                                 max_steps=max_steps, obs_norm=obs_norm, on_step=on_step if progress else None).row())
+                                 max_steps=max_steps, obs_norm=obs_norm, precision=precision,
+                                 pipeline=pipeline, on_step=on_step if progress else None).row())
             bar.update(1)
         if random_agent:
-            rows.append(evaluate_random(ds.task, n_agents=n_learners, n_episodes=n_episodes, seed=seed, device=device,
+            rows.append(evaluate_random(play_task(ds, pipeline), n_agents=n_learners, n_episodes=n_episodes, seed=seed, device=device,
                                         dataset_name=ds.name, max_steps=max_steps).row())
             bar.update(1)
     bar.close()
