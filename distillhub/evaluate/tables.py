@@ -221,7 +221,9 @@ def convergence_epoch(evals: list[list[float]], fraction: float = 0.9) -> int | 
 
 def _comparison(exp: Experiment, n: int, m: int, seed: int, device, progress: bool):
     """Rows x columns where each cell is ``random: TASK``, ``dataset: REF`` (evaluated now, with
-    ``distribution`` and ``obs_norm``), or ``run: FOLDER`` (the final result in its run.json)."""
+    ``distribution``, ``obs_norm``, ``max_steps``, ``precision`` and ``pipeline``), ``run: FOLDER``
+    (the final result in its run.json), or ``paper: {mean, std, n_learners, n_episodes}`` (a published
+    number, quoted)."""
     long_rows, conv = [], {}
     cells = [(r["label"], c, r["cells"][c]) for r in exp.rows for c in exp.columns if c in r.get("cells", {})]
     bar = _bar(len(cells), "cells", progress)
@@ -233,14 +235,19 @@ def _comparison(exp: Experiment, n: int, m: int, seed: int, device, progress: bo
         elif "dataset" in cell:
             ds = _dataset_ref(exp, {"source": cell["dataset"]})
             row = evaluate(ds, cell.get("distribution", "lambda"), n_learners=n, n_episodes=m, seed=seed, device=device,
-                           obs_norm=cell.get("obs_norm", exp.obs_norm), max_steps=cell.get("max_steps")).row()
+                           obs_norm=cell.get("obs_norm", exp.obs_norm), max_steps=cell.get("max_steps"),
+                           precision=cell.get("precision", "float32"), pipeline=cell.get("pipeline")).row()
+        elif "paper" in cell:
+            quoted = cell["paper"]
+            row = {"mean": quoted["mean"], "std": quoted.get("std"), "n_learners": quoted.get("n_learners"),
+                   "n_episodes": quoted.get("n_episodes"), "note": "the paper's number, quoted"}
         elif "run" in cell:
             summary = _run_summary(exp, cell["run"])
             row = {**summary["result"], "seconds": summary["seconds"], "note": f"{summary['algorithm']} run, "
                    f"{summary['epochs']} epochs in {summary['seconds']:.0f} s on {summary['hardware']}"}
             conv[(label, col)] = convergence_epoch(summary.get("periodic_evaluations") or [])
         else:
-            raise DistillhubError(f"{exp.path}: cell {label} / {col} needs one of random, dataset, run")
+            raise DistillhubError(f"{exp.path}: cell {label} / {col} needs one of random, dataset, run, paper")
         long_rows.append({**row, "dataset": label, "distribution": col})
         bar.update(1)
     bar.close()
@@ -272,12 +279,12 @@ def _cost(exp: Experiment):
     wide = long.set_index("method")[["seconds per epoch", "k-shot training of one learner (s)", "iterations",
                                      "datapoints", "hardware"]]
     wide.index.name = None
-    return long, wide.fillna("")
+    return long, wide.astype(object).fillna("")
 
 
 def pivot(long: pd.DataFrame, *, index: str, columns: str, order: list[str] | None = None) -> pd.DataFrame:
     """The paper's layout: one cell per (row, column), ``mean ± std``."""
-    cells = long.assign(cell=[f"{a:.1f} ± {b:.1f}" for a, b in zip(long["mean"], long["std"])])
+    cells = long.assign(cell=[f"{a:.1f} ± {b:.1f}" if pd.notna(b) else f"{a:.1f}" for a, b in zip(long["mean"], long["std"])])
     wide = cells.pivot(index=index, columns=columns, values="cell")
     wide = wide[list(dict.fromkeys(long[columns]))]
     if order:

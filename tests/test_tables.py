@@ -1,0 +1,96 @@
+"""``distillhub table`` kinds built from several sources: ``comparison`` (random agent, a dataset
+evaluated now, a run's summary, a quoted paper number) and ``cost`` (runs' own clocks)."""
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from distillhub.errors import DistillhubError
+from distillhub.evaluate.tables import convergence_epoch, load_experiment, render, run_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _write_run(folder: Path, **over) -> Path:
+    folder.mkdir(parents=True)
+    summary = {
+        "algorithm": "ppmo", "task": "cartpole-2d", "epochs": 40, "seconds": 20.0, "seconds_per_epoch": 0.5,
+        "datapoints": 3, "hardware": "test box", "kshot_seconds_per_learner": 0.001,
+        "result": {"distribution": "lambda", "n_learners": 10, "n_episodes": 2, "seed": 0, "mean": 321.0, "std": 12.5},
+        "periodic_evaluations": [[0, 20.0], [10, 150.0], [20, 300.0], [30, 340.0], [40, 330.0]],
+    }
+    summary.update(over)
+    (folder / "run.json").write_text(json.dumps(summary))
+    return folder
+
+
+def _definition(tmp_path: Path, d: dict) -> Path:
+    path = tmp_path / "exp.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def test_convergence_epoch_is_the_first_to_reach_90_percent_of_the_gain():
+    # first 20, best 340: the target is 20 + 0.9 * 320 = 308, first reached at epoch 30
+    assert convergence_epoch([[0, 20.0], [10, 150.0], [20, 300.0], [30, 340.0], [40, 330.0]]) == 30
+    assert convergence_epoch([[0, 5.0], [10, 4.0]]) == 0  # never improved: the first evaluation
+    assert convergence_epoch([]) is None
+
+
+def test_comparison_table_mixes_random_dataset_run_and_paper_cells(tmp_path):
+    _write_run(tmp_path / "runs/ppmo")
+    path = _definition(tmp_path, {
+        "kind": "comparison", "title": "mixed", "columns": ["Random", "Ours", "Run", "Paper"], "convergence": True,
+        "n_learners": 3, "n_episodes": 2, "seed": 0,
+        "rows": [{"label": "2-D cart-pole", "cells": {
+            "Random": {"random": "cartpole-2d"},
+            "Ours": {"dataset": str(ROOT / "distillhub/data/cartpole-2d-k3")},
+            "Run": {"run": "runs/ppmo"},
+            "Paper": {"paper": {"mean": 365, "std": 32, "n_learners": 100, "n_episodes": 100}},
+        }}, {"label": "quoted only", "cells": {"Paper": {"paper": {"mean": 7.5}}}}],
+    })
+    long, wide = run_experiment(load_experiment(path))
+    cells = wide.loc["2-D cart-pole"]
+    assert cells["Run"] == "321.0 ± 12.5" and cells["Paper"] == "365.0 ± 32.0"
+    assert wide.loc["quoted only", "Paper"] == "7.5" and wide.loc["quoted only", "Ours"] == "—"
+    ours = long[(long["dataset"] == "2-D cart-pole") & (long["distribution"] == "Ours")].iloc[0]
+    rand = long[(long["dataset"] == "2-D cart-pole") & (long["distribution"] == "Random")].iloc[0]
+    assert ours["n_learners"] == 3 and ours["mean"] > rand["mean"] + 100  # the bundled set learns, random does not
+    assert wide.loc["2-D cart-pole (epochs to convergence)", "Run"] == "30"
+    assert wide.loc["2-D cart-pole (epochs to convergence)", "Paper"] == ""
+    assert "the paper's number, quoted" in set(long["note"])
+    md = render(long, wide, "md")
+    assert "365.0 ± 32.0" in md and "321.0 ± 12.5" in md
+
+
+def test_comparison_cell_without_a_source_is_refused(tmp_path):
+    path = _definition(tmp_path, {"kind": "comparison", "title": "bad", "columns": ["A"],
+                                  "rows": [{"label": "x", "cells": {"A": {"distribution": "lambda"}}}]})
+    with pytest.raises(DistillhubError, match="needs one of random, dataset, run, paper"):
+        run_experiment(load_experiment(path))
+
+
+def test_cost_table_reads_the_runs_clocks(tmp_path):
+    _write_run(tmp_path / "a")
+    _write_run(tmp_path / "b", algorithm="ppo", seconds_per_epoch=1.25, kshot_seconds_per_learner=None, datapoints=9000)
+    path = _definition(tmp_path, {"kind": "cost", "title": "cost", "runs": [{"label": "PPMO", "run": "a"},
+                                                                            {"label": "PPO", "run": "b"}]})
+    long, wide = run_experiment(load_experiment(path))
+    assert list(wide.index) == ["PPMO", "PPO"]
+    assert wide.loc["PPO", "seconds per epoch"] == 1.25 and wide.loc["PPO", "datapoints"] == 9000
+    assert wide.loc["PPMO", "k-shot training of one learner (s)"] == 0.001
+    assert wide.loc["PPO", "k-shot training of one learner (s)"] == ""
+    missing = _definition(tmp_path, {"kind": "cost", "title": "cost", "runs": [{"label": "gone", "run": "nowhere"}]})
+    with pytest.raises(DistillhubError, match="run summary .* not found"):
+        run_experiment(load_experiment(missing))
+
+
+@pytest.mark.parametrize("name", ["table2", "table3", "table4", "atari_published"])
+def test_committed_definitions_load(name):
+    exp = load_experiment(ROOT / "eval" / f"{name}.yaml")
+    assert exp.kind in ("comparison", "cost")
+    if exp.kind == "comparison":
+        sources = {k for r in exp.rows for c in r["cells"].values() for k in c if k in ("random", "dataset", "run", "paper")}
+        assert sources and all(set(r["cells"]) <= set(exp.columns) for r in exp.rows)
