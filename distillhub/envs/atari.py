@@ -9,6 +9,7 @@ reward clipping (the score is the raw game score).
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -132,12 +133,23 @@ class BatchedAtari(VectorEpisodes):
         return self._part_obs[self.parts.index(part)]
 
     def reset(self, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Reset every slot (seeded from ``generator``). ale-vector's parts reset at once, one Python
+        thread each (its C++ reset releases the GIL; a reset costs about as much as 500 steps)."""
         seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator)) if generator is not None else None
-        for k, part in enumerate(self.parts):
+
+        def reset_part(k: int) -> None:
+            part = self.parts[k]
             part_seed = None if seed is None else (seed + part.slots if self.pipeline == "ale-vector" else
                                                    [seed + int(s) for s in part.slots])
             raw, _ = part.env.reset(seed=part_seed)
             self._part_obs[k] = self._to_obs(raw, part.shape)
+
+        if self.pipeline == "ale-vector" and len(self.parts) > 1:
+            with ThreadPoolExecutor(len(self.parts)) as pool:
+                list(pool.map(reset_part, range(len(self.parts))))
+        else:
+            for k in range(len(self.parts)):
+                reset_part(k)
         self.done.zero_()
         self.steps.zero_()
         self._obs = None

@@ -98,8 +98,9 @@ def _infer(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, *, sha
 def _fast_conv(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int, groups: int) -> torch.Tensor:
     """``_conv``, the 8x8 first layer on channels-last frames: oneDNN's faster kernel for it (1.2 to
     2x in our measurements, the same values), the result handed on in the default layout
-    (channels-last made the later layers slower and changed their values)."""
-    if layer:
+    (channels-last made the later layers slower and changed their values). In bfloat16 both layouts
+    run equally fast, so the two layout conversions would only cost time: it stays as it is."""
+    if layer or x.dtype == torch.bfloat16:
         return _conv(x, w, b, layer, groups)
     return _conv(x.contiguous(memory_format=torch.channels_last), w, b, layer, groups).contiguous()
 
