@@ -186,7 +186,7 @@ def test_atari_play_options_precision_and_pipeline(cp2d):
     ref = REF.parent / "Atari/Centipede/l2"
     ds = import_legacy(ref / "distiller_sd.pt", encoder=ref / "encoder_sd.pt")
     assert ds.task.env_kwargs["pipeline"] == "gymnasium"
-    kw = dict(n_learners=2, n_episodes=1, seed=0, max_steps=40)
+    kw = {"n_learners": 2, "n_episodes": 1, "seed": 0, "max_steps": 40}
     fast = evaluate(ds, "lambda", precision="bfloat16", pipeline="ale-vector", **kw)
     assert "bfloat16" in fast.note and "played on the ale-vector pipeline" in fast.note and "gymnasium" in fast.note
     assert np.array_equal(fast.scores, evaluate(ds, "lambda", precision="bfloat16", pipeline="ale-vector", **kw).scores)

@@ -77,7 +77,7 @@ def test_cost_table_reads_the_runs_clocks(tmp_path):
     _write_run(tmp_path / "b", algorithm="ppo", seconds_per_epoch=1.25, kshot_seconds_per_learner=None, datapoints=9000)
     path = _definition(tmp_path, {"kind": "cost", "title": "cost", "runs": [{"label": "PPMO", "run": "a"},
                                                                             {"label": "PPO", "run": "b"}]})
-    long, wide = run_experiment(load_experiment(path))
+    _, wide = run_experiment(load_experiment(path))
     assert list(wide.index) == ["PPMO", "PPO"]
     assert wide.loc["PPO", "seconds per epoch"] == 1.25 and wide.loc["PPO", "datapoints"] == 9000
     assert wide.loc["PPMO", "k-shot training of one learner (s)"] == 0.001
