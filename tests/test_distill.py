@@ -47,6 +47,20 @@ def kill_after_checkpoint(args, out, total: str, *, every: str = "2") -> None:
         pytest.skip("the run finished before it could be killed")
 
 
+def assert_resumes_exactly(args, tmp_path: Path, total: str, *, every: str = "2") -> None:
+    """``distillhub distill ARGS`` run through, and run again killed after its first checkpoint and
+    resumed: the same dataset tensors, bit for bit, and the same curves."""
+    ref, killed = tmp_path / "ref", tmp_path / "killed"
+    _cli("distill", *args, "--meta-epochs", total, "--out", str(ref), "--no-progress")
+    kill_after_checkpoint(args, killed, total, every=every)
+    _cli("distill", *args, "--meta-epochs", total, "--out", str(killed), "--resume", "--no-progress")
+    a, b = load_file(ref / "dataset/dataset.safetensors"), load_file(killed / "dataset/dataset.safetensors")
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    assert _curves(ref / "curves.csv") == _curves(killed / "curves.csv")
+
+
 def test_distill_writes_artifact_curves_plot_and_card(tmp_path):
     out = tmp_path / "run"
     _cli("distill", "cartpole", *TINY, "--meta-epochs", "8", "--out", str(out), "--no-progress")
@@ -72,17 +86,7 @@ def test_existing_run_folder_needs_resume(tmp_path):
 
 def test_killed_run_resumes_to_the_same_result(tmp_path):
     total = "60"
-    ref, killed = tmp_path / "ref", tmp_path / "killed"
-    _cli("distill", "cartpole", *TINY, "--meta-epochs", total, "--out", str(ref), "--no-progress")
-
-    kill_after_checkpoint(["cartpole", *TINY], killed, total, every="3")
-    _cli("distill", "cartpole", *TINY, "--meta-epochs", total, "--out", str(killed), "--resume", "--no-progress")
-
-    a, b = load_file(ref / "dataset/dataset.safetensors"), load_file(killed / "dataset/dataset.safetensors")
-    assert a.keys() == b.keys()
-    for key in a:
-        assert torch.equal(a[key], b[key]), key
-    assert _curves(ref / "curves.csv") == _curves(killed / "curves.csv")
+    assert_resumes_exactly(["cartpole", *TINY], tmp_path, total, every="3")
 
 
 def test_resume_with_other_settings_is_refused(tmp_path):

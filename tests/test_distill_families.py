@@ -2,10 +2,9 @@
 
 import pytest
 import torch
-from safetensors.torch import load_file
 
 from distillhub.dataset import Dataset
-from tests.test_distill import _cli, _curves, kill_after_checkpoint
+from tests.test_distill import _cli, _curves, assert_resumes_exactly
 
 MUJOCO = ["mujoco", "--env", "Reacher-v4", "--k", "8", "--n-envs", "3", "--n-steps", "20", "--minibatch", "30",
           "--eval-every", "3", "--eval-learners", "2", "--eval-episodes", "1", "--final-learners", "2",
@@ -17,15 +16,7 @@ ATARI = ["atari", "--game", "pong", "--k", "4", "--encoder-level", "4", "--n-env
 
 @pytest.mark.parametrize("args,total", [(MUJOCO, "9"), (ATARI, "6")], ids=["mujoco", "atari"])
 def test_killed_run_resumes_exactly(tmp_path, args, total):
-    ref, killed = tmp_path / "ref", tmp_path / "killed"
-    _cli("distill", *args, "--meta-epochs", total, "--out", str(ref), "--no-progress")
-    kill_after_checkpoint(args, killed, total)
-    _cli("distill", *args, "--meta-epochs", total, "--out", str(killed), "--resume", "--no-progress")
-    a, b = load_file(ref / "dataset/dataset.safetensors"), load_file(killed / "dataset/dataset.safetensors")
-    assert a.keys() == b.keys()
-    for key in a:
-        assert torch.equal(a[key], b[key]), key
-    assert _curves(ref / "curves.csv") == _curves(killed / "curves.csv")
+    assert_resumes_exactly(args, tmp_path, total)
 
 
 def test_mujoco_artifact_ships_log_std_and_frozen_normaliser(tmp_path):

@@ -12,7 +12,11 @@ __all__ = ["run_episodes", "sample_actions"]
 
 def sample_actions(logits: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     """Sample from softmax(logits) along the last axis (Gumbel-max, one uniform per logit)."""
-    u = torch.rand(logits.shape, generator=generator, device=logits.device, dtype=logits.dtype)
+    return gumbel_argmax(logits, torch.rand(logits.shape, generator=generator, device=logits.device, dtype=logits.dtype))
+
+
+def gumbel_argmax(logits: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """The action Gumbel-max picks from ``logits`` with the uniforms ``u`` (same shape)."""
     return torch.argmax(logits - torch.log(-torch.log(u)), dim=-1)
 
 
@@ -106,8 +110,7 @@ def _run_pipelined(policy, policy_rows, env, generator: torch.Generator, on_step
             drawn += 1
             uniforms[drawn] = torch.rand((*env.batch_shape, logits.shape[-1]), generator=generator,
                                          device=logits.device, dtype=logits.dtype)
-        u = uniforms[t][part.index]
-        env.send(part, torch.argmax(logits - torch.log(-torch.log(u)), dim=-1))
+        env.send(part, gumbel_argmax(logits, uniforms[t][part.index]))
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -128,9 +131,11 @@ def _run_pipelined(policy, policy_rows, env, generator: torch.Generator, on_step
             done_with = min((step[id(p)] - 1 for p in in_flight), default=drawn)  # every part is past this step
             for t in [t for t in uniforms if t <= done_with]:
                 del uniforms[t]
-            while on_step is not None and reported < done_with:
+            while reported < done_with:
                 reported += 1
-                on_step(reported, sum(a.get(reported, 0) for a in after.values()))
+                counts = [a.pop(reported, 0) for a in after.values()]
+                if on_step is not None:
+                    on_step(reported, sum(counts))
     finally:
         torch.set_num_threads(threads)
         for part in in_flight:  # a failed policy: take the steps already sent, so the env stays usable
