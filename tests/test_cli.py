@@ -5,13 +5,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from distillhub.dataset import Dataset
 
 ROOT = Path(__file__).resolve().parents[1]
-REF = ROOT.parent / "shared/reference/rl-to-sl-2025/ND_cartpole"
-needs_ref = pytest.mark.skipif(not REF.is_dir(), reason="reference datasets not mirrored at ../shared/reference")
 
 
 def _cli(*args, cwd=ROOT):
@@ -20,10 +16,9 @@ def _cli(*args, cwd=ROOT):
     return proc
 
 
-@needs_ref
-def test_import_then_eval_folder_json(tmp_path):
+def test_import_then_eval_folder_json(tmp_path, reference_dir):
     out = tmp_path / "cp2d"
-    proc = _cli("import", str(REF / "distiller_sd_2dcp_b3.pt"), "-o", str(out))
+    proc = _cli("import", str(reference_dir / "ND_cartpole/distiller_sd_2dcp_b3.pt"), "-o", str(out))
     assert "k = 3" in proc.stdout
     ds = Dataset.load(out)
     assert ds.card.meta["provenance"]["source_sha256"].startswith("b00fb171")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import builtins
 import copy
-import csv
 import hashlib
 import pickle
 import random
@@ -255,19 +254,21 @@ def test_train_module_output_shape_mismatch():
 # ---------------------------------------------------------------- legacy import
 
 
-def _manifest(reference_dir):
-    with open(reference_dir / "MANIFEST.tsv", newline="") as f:
-        return {row["path"]: row for row in csv.DictReader(f, delimiter="\t")}
+def _upstream(name):
+    """The upstream file an index card names: ``{"url", "sha256", "bytes", ...}``."""
+    from distillhub.registry.index import load_index
+
+    return load_index()[name].source["files"][0]
 
 
 def test_import_legacy_2d_k3(reference_dir, cartpole2d_k3):
     ds = cartpole2d_k3
-    row = _manifest(reference_dir)[CARTPOLE_2D_K3]
+    row = _upstream("rl2sl/cartpole-2d-k3")
     assert ds.task == cartpole_task(2) and ds.task.name == "cartpole-2d"
     assert ds.k == 3 and ds.card.meta["k"] == 3 and ds.card.meta["k_min"] == 3
     prov = ds.card.meta["provenance"]
     assert prov["kind"] == "converted"
-    assert prov["source_url"] == row["upstream_url"]
+    assert prov["source_url"] == row["url"]
     assert prov["source_url"].startswith("https://github.com/wconnorr/RL-to-SL_Distillation/")
     digest = hashlib.sha256((reference_dir / CARTPOLE_2D_K3).read_bytes()).hexdigest()
     assert prov["source_sha256"] == digest == row["sha256"]

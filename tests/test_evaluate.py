@@ -1,7 +1,6 @@
 """The evaluator against the paper's published numbers, determinism, statistics and formats."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,16 +10,12 @@ from distillhub.evaluate.stats import summarize
 from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table, render
 from distillhub.registry.legacy import import_legacy
 
-REF = Path(__file__).resolve().parents[1].parent / "shared/reference/rl-to-sl-2025/ND_cartpole"
-needs_ref = pytest.mark.skipif(not REF.is_dir(), reason="reference datasets not mirrored at ../shared/reference")
-
 
 @pytest.fixture(scope="module")
-def cp2d():
-    return import_legacy(REF / "distiller_sd_2dcp_b3.pt")
+def cp2d(reference_dir):
+    return import_legacy(reference_dir / "ND_cartpole/distiller_sd_2dcp_b3.pt")
 
 
-@needs_ref
 def test_published_2d_k3_matches_the_paper(cp2d):
     r = evaluate(cp2d, "lambda", n_learners=100, n_episodes=100, seed=0)
     s = r.stats
@@ -30,14 +25,13 @@ def test_published_2d_k3_matches_the_paper(cp2d):
     assert len(r.scores) == 100
 
 
-@needs_ref
 @pytest.mark.parametrize("k", [2, 512])
-def test_published_1d_gives_500(k):
-    r = evaluate(import_legacy(REF / f"distiller_sd_1dcp_b{k}.pt"), "lambda", n_learners=100, n_episodes=100)
+def test_published_1d_gives_500(k, reference_dir):
+    ds = import_legacy(reference_dir / f"ND_cartpole/distiller_sd_1dcp_b{k}.pt")
+    r = evaluate(ds, "lambda", n_learners=100, n_episodes=100)
     assert r.stats["mean"] == 500.0 and r.stats["std"] == 0.0
 
 
-@needs_ref
 def test_same_seed_same_table_bit_for_bit(cp2d):
     a = evaluate_table([cp2d], ["lambda", "random-h", "random-L"], n_learners=12, n_episodes=6, seed=7)
     b = evaluate_table([cp2d], ["lambda", "random-h", "random-L"], n_learners=12, n_episodes=6, seed=7)
@@ -47,7 +41,6 @@ def test_same_seed_same_table_bit_for_bit(cp2d):
     assert not a[cols].equals(c[cols])
 
 
-@needs_ref
 def test_batched_scores_equal_learners_scored_one_at_a_time(cp2d):
     """The batch of mixed widths must give each learner the score it gets alone."""
     from distillhub.learners.spec import LearnerSpec
@@ -64,7 +57,6 @@ def test_batched_scores_equal_learners_scored_one_at_a_time(cp2d):
     torch.testing.assert_close(logits_batch[first], logits_alone[0], atol=1e-5, rtol=1e-5)
 
 
-@needs_ref
 def test_arch_grid_reproduces_table5_rows_0_to_2(cp2d):
     """SPEC 3: linear learners, paper row labels: row 0 ~93, row 1 ~490, row 2 exactly 500."""
     from distillhub.learners.spec import LearnerSpec
@@ -93,7 +85,6 @@ def test_summarize_statistics():
     assert summarize([3.0] * 10) == {"mean": 3.0, "std": 0.0, "iqm": 3.0, "ci_low": 3.0, "ci_high": 3.0}
 
 
-@needs_ref
 def test_formats_carry_required_columns(cp2d):
     long = evaluate_table([cp2d], ["lambda"], n_learners=3, n_episodes=2)
     required = {"dataset", "distribution", "n_learners", "n_episodes", "seed", "mean", "std", "iqm", "ci_low", "ci_high", "seconds"}
@@ -105,11 +96,10 @@ def test_formats_carry_required_columns(cp2d):
     assert render(long, None, "md").startswith("|")
 
 
-@needs_ref
-def test_atari_evaluation_runs_batched_with_encoder():
+def test_atari_evaluation_runs_batched_with_encoder(reference_dir):
     """alpha_a learners over the published Centipede level-2 encoder, a short guarded episode each."""
     pytest.importorskip("ale_py")
-    ref = REF.parent / "Atari/Centipede/l2"
+    ref = reference_dir / "Atari/Centipede/l2"
     ds = import_legacy(ref / "distiller_sd.pt", encoder=ref / "encoder_sd.pt")
     r = evaluate(ds, "lambda", n_learners=2, n_episodes=1, seed=0, max_steps=40)
     assert r.n_learners == 2 and np.all(r.scores >= 0)
@@ -145,12 +135,11 @@ def test_cnn_batch_equals_learners_alone_before_and_after_training():
             torch.testing.assert_close(per, trained.forward(x), atol=1e-4, rtol=1e-4)
 
 
-@needs_ref
-def test_mujoco_gaussian_learners_beat_random_on_reacher():
+def test_mujoco_gaussian_learners_beat_random_on_reacher(reference_dir):
     pytest.importorskip("mujoco")
     from distillhub.errors import DistillhubError
 
-    ds = import_legacy(REF.parent / "MuJoCo/reacher_b64_state.ckpt")
+    ds = import_legacy(reference_dir / "MuJoCo/reacher_b64_state.ckpt")
     with pytest.raises(DistillhubError, match="--obs-norm warmup"):
         evaluate(ds, "lambda", n_learners=2, n_episodes=1)
     r = evaluate(ds, "lambda", n_learners=4, n_episodes=2, seed=0, obs_norm="warmup", warmup_steps=100)
@@ -159,13 +148,12 @@ def test_mujoco_gaussian_learners_beat_random_on_reacher():
     assert r.stats["mean"] > rnd.stats["mean"] + 5  # random Reacher scores about -43
 
 
-@needs_ref
-def test_mujoco_statistics_are_validated():
+def test_mujoco_statistics_are_validated(reference_dir):
     import torch
 
     from distillhub.errors import InvalidDatasetError
 
-    ds = import_legacy(REF.parent / "MuJoCo/hopper_b64_state.ckpt")
+    ds = import_legacy(reference_dir / "MuJoCo/hopper_b64_state.ckpt")
     ds.extras["obs_mean"], ds.extras["obs_var"] = torch.zeros(10), torch.ones(10)
     with pytest.raises(InvalidDatasetError, match="obs_mean") as info:
         ds.validate()
@@ -175,15 +163,14 @@ def test_mujoco_statistics_are_validated():
         ds.validate()
 
 
-@needs_ref
-def test_atari_play_options_precision_and_pipeline(cp2d):
+def test_atari_play_options_precision_and_pipeline(cp2d, reference_dir):
     """``precision="bfloat16"`` and ``pipeline="ale-vector"`` on the published (gymnasium-made)
     Centipede level-2 set: recorded in the note, deterministic, and refused on a cart-pole dataset
     with a line that names the option."""
     pytest.importorskip("ale_py")
     from distillhub.errors import DistillhubError
 
-    ref = REF.parent / "Atari/Centipede/l2"
+    ref = reference_dir / "Atari/Centipede/l2"
     ds = import_legacy(ref / "distiller_sd.pt", encoder=ref / "encoder_sd.pt")
     assert ds.task.env_kwargs["pipeline"] == "gymnasium"
     kw = {"n_learners": 2, "n_episodes": 1, "seed": 0, "max_steps": 40}

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import shutil
 from pathlib import Path
@@ -15,6 +14,8 @@ from distillhub.errors import ChecksumError, DatasetNotFoundError, InvalidDatase
 from distillhub.registry import bundled_path, load_dataset
 from distillhub.registry.hub import list_datasets, pull, remove, search, show, verify
 from distillhub.registry.index import index_dir, load_index, read_index_card, resolve
+from distillhub.registry.legacy import known_upstream
+from distillhub.registry.sources import mirror_path
 
 try:
     from clitools import run_cli as _cli
@@ -27,7 +28,7 @@ CARDS = sorted((ROOT / "cards").glob("*/*.md"))
 
 # ------------------------------------------------------------------------------------------ contract
 @pytest.mark.parametrize("path", CARDS, ids=lambda p: p.relative_to(ROOT / "cards").as_posix())
-def test_every_index_card_loads_and_validates(path, reference_dir):
+def test_every_index_card_loads_and_validates(path):
     entry = read_index_card(path, ROOT / "cards")
     meta = entry.card.meta
     assert entry.name == path.relative_to(ROOT / "cards").with_suffix("").as_posix()
@@ -36,10 +37,22 @@ def test_every_index_card_loads_and_validates(path, reference_dir):
     if src["kind"] == "bundled":
         artifact = bundled_path(src["path"])
         assert artifact is not None and sha256_file(artifact / "dataset.safetensors") == meta["sha256"]
-    if src["kind"] == "legacy":
-        manifest = {r["upstream_url"]: r for r in csv.DictReader(open(reference_dir / "MANIFEST.tsv"), delimiter="\t")}
+    if src["kind"] == "legacy":  # the authors' published files, as the package knows them (upstream.json)
         for f in src["files"]:
-            assert f["url"] in manifest and manifest[f["url"]]["sha256"] == f["sha256"]
+            known = known_upstream(f["sha256"])
+            assert known is not None and known["url"] == f["url"] and known["bytes"] == f["bytes"], f["url"]
+
+
+LEGACY_CARDS = [p for p in CARDS if read_index_card(p).source["kind"] == "legacy"]
+
+
+@pytest.mark.parametrize("path", LEGACY_CARDS, ids=lambda p: p.relative_to(ROOT / "cards").as_posix())
+def test_legacy_cards_pin_the_authors_files(path, reference_dir):
+    """Every upstream file a card names is in the mirror at its URL's path, with the card's size and sha256."""
+    for f in read_index_card(path).source["files"]:
+        local = mirror_path(f["url"], reference_dir)
+        assert local is not None, f"the mirror holds no copy of {f['url']}"
+        assert local.stat().st_size == f["bytes"] and sha256_file(local) == f["sha256"], f["url"]
 
 
 def test_index_registers_what_the_issue_lists():
