@@ -13,6 +13,7 @@ from distillhub.dataset import Dataset
 from distillhub.envs.tasks import Task
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import cell_seeds, scoring_task
+from distillhub.evaluate.obsnorm import ObsNorm, check_obs_norm
 from distillhub.evaluate.rollout import run_episodes
 from distillhub.evaluate.stats import summarize
 from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table
@@ -84,14 +85,28 @@ def _checked(datasets: Sequence[Dataset], env: str | Task | None) -> list[Datase
 
 def evaluate_df(datasets, distributions=("lambda",), *, n_learners: int = 100, n_episodes: int = 100, seed: int = 0,
                 device: str = "cpu", env: str | Task | None = None, precision: str = "float32",
-                pipeline: str | None = None) -> pd.DataFrame:
+                pipeline: str | None = None, obs_norm: str | ObsNorm = "auto", max_steps: int | None = None,
+                random_agent: bool = False) -> pd.DataFrame:
     """The evaluator's rows (dataset x distribution) as a DataFrame. ``env`` (``Hopper-v4``) names the
     environment to score in; it must be each dataset's own. For Atari, ``precision="bfloat16"`` and
-    ``pipeline="ale-vector"`` play faster (as ``distillhub eval --precision/--pipeline``)."""
+    ``pipeline="ale-vector"`` play faster (as ``distillhub eval --precision/--pipeline``).
+
+    ``obs_norm`` is where a MuJoCo dataset's observation statistics come from, as ``--obs-norm``:
+    ``auto`` (the dataset's own), ``dataset``, ``warmup`` or ``fixed-point``, or an object with settings,
+    e.g. ``FixedPoint(tol=1e-3, max_iter=12)`` (``distillhub.evaluate.obsnorm``); each row's ``note``
+    says what was used (for ``fixed-point``: iterations run and the final relative change).
+    ``max_steps`` truncates every episode; ``random_agent`` adds a uniform-random row per dataset.
+
+    >>> dh.evaluate("rl2sl/hopper-k64", obs_norm="fixed-point", n_learners=20, n_episodes=5)  # doctest: +SKIP
+    """
     if isinstance(datasets, (str, os.PathLike, Dataset)):
         datasets = [datasets]
-    return evaluate_table(_checked([_as_dataset(d) for d in datasets], env), list(distributions), n_learners=n_learners,
-                          n_episodes=n_episodes, seed=seed, device=device, precision=precision, pipeline=pipeline)
+    loaded = _checked([_as_dataset(d) for d in datasets], env)
+    for ds in loaded:  # refuse an obs_norm a dataset cannot take before any cell runs
+        check_obs_norm(obs_norm, ds)
+    return evaluate_table(loaded, list(distributions), n_learners=n_learners, n_episodes=n_episodes, seed=seed,
+                          device=device, precision=precision, pipeline=pipeline, obs_norm=obs_norm,
+                          max_steps=max_steps, random_agent=random_agent)
 
 
 def evaluate_grid_df(dataset, grid: str = "L=0..5,h=32..256", *, act: str = "tanh", n_learners: int = 100,

@@ -87,9 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the environment to score in, e.g. Hopper-v4 or cartpole-2d (default: the dataset's own); "
                    "it must be the one the dataset was distilled on: another version (a Hopper-v5 dataset on "
                    "Hopper-v4) or another task is refused, since its learners only mean something there")
-    e.add_argument("--obs-norm", choices=["auto", "dataset", "warmup"], default="auto",
-                   help="MuJoCo observation normalisation: the dataset's frozen obs_mean/obs_var, or estimated by a "
-                   "warm-up with a running normaliser (needed for the authors' files, which lack them)")
+    e.add_argument("--obs-norm", choices=["auto", "dataset", "warmup", "fixed-point"], default="auto",
+                   help="MuJoCo observation normalisation: the dataset's frozen obs_mean/obs_var, or estimated "
+                   "(needed for the authors' files, which lack them) by a warm-up with a running normaliser, or by "
+                   "fixed-point: from the warm-up, the trained learners play and the statistics of the states they "
+                   "visit are folded in until they stop moving (at most 8 iterations; see the row's note)")
     e.add_argument("--precision", choices=["float32", "bfloat16"], default="float32",
                    help="dtype the trained Atari learners play in (default: float32). bfloat16 plays about 1.5x "
                    "faster on a CPU with bfloat16 units (the CNN reads half the memory); the action probabilities "
@@ -219,6 +221,7 @@ def _emit(text: str, args: argparse.Namespace) -> None:
 def cmd_eval(args: argparse.Namespace) -> int:
     from distillhub.envs.tasks import task_for_env
     from distillhub.evaluate.core import play_dtype, play_task, scoring_task
+    from distillhub.evaluate.obsnorm import check_obs_norm
     from distillhub.evaluate.tables import brief, evaluate_arch_grid, evaluate_table, render
     from distillhub.learners.distributions import get_distribution, parse_arch_grid
     from distillhub.learners.spec import LearnerSpec
@@ -233,6 +236,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             scoring_task(ds, env)
             play_dtype(args.precision, ds)
             play_task(ds, args.pipeline)
+            check_obs_norm(args.obs_norm, ds)
         return datasets
 
     if args.arch_grid:

@@ -72,6 +72,28 @@ def test_comparison_cell_without_a_source_is_refused(tmp_path):
         run_experiment(load_experiment(path))
 
 
+def test_within_checks_count_the_rows_near_the_paper(tmp_path):
+    cells = lambda ours, paper: {"Ours": {"paper": {"mean": ours, "std": 1.0}},
+                                 "Paper": {"paper": {"mean": paper, "std": 10.0}}}
+    path = _definition(tmp_path, {
+        "kind": "comparison", "title": "within", "columns": ["Paper", "Ours"],
+        "within": [{"column": "Ours", "paper": "Paper"}],
+        "rows": [{"label": "near", "cells": cells(115, 100)}, {"label": "far", "cells": cells(125, 100)},
+                 {"label": "edge", "cells": cells(80, 100)}, {"label": "ours missing", "cells": {"Paper": {"paper": {"mean": 1}}}}],
+    })
+    long, wide = run_experiment(load_experiment(path))
+    col = "Ours within ±2 std of Paper"
+    assert list(wide[col]) == ["yes", "no", "yes", "—", "2 of 3"]
+    assert list(wide.index)[-1] == "rows within (count)" and wide.loc["rows within (count)", "Paper"] == ""
+    ours = long[long["distribution"] == "Ours"].set_index("dataset")["within_paper"]
+    assert ours.to_dict() == {"near": True, "far": False, "edge": True}
+    assert "2 of 3" in render(long, wide, "md")
+    bad = _definition(tmp_path, {"kind": "comparison", "title": "bad", "columns": ["A"], "within": [{"column": "A", "paper": "B"}],
+                                 "rows": [{"label": "x", "cells": {"A": {"paper": {"mean": 1}}}}]})
+    with pytest.raises(DistillhubError, match="a `within` check needs `column` and `paper` naming columns"):
+        run_experiment(load_experiment(bad))
+
+
 def test_cost_table_reads_the_runs_clocks(tmp_path):
     _write_run(tmp_path / "a")
     _write_run(tmp_path / "b", algorithm="ppo", seconds_per_epoch=1.25, kshot_seconds_per_learner=None, datapoints=9000)
@@ -87,7 +109,7 @@ def test_cost_table_reads_the_runs_clocks(tmp_path):
         run_experiment(load_experiment(missing))
 
 
-@pytest.mark.parametrize("name", ["table2", "table3", "table4", "atari_published"])
+@pytest.mark.parametrize("name", ["table2", "table3", "table4", "atari_published", "mujoco_fixed_point"])
 def test_committed_definitions_load(name):
     exp = load_experiment(ROOT / "eval" / f"{name}.yaml")
     assert exp.kind in ("comparison", "cost")

@@ -14,6 +14,7 @@ import torch
 from distillhub.dataset import Dataset
 from distillhub.envs.tasks import Task, task_for_env
 from distillhub.errors import DistillhubError
+from distillhub.evaluate.obsnorm import OBS_NORMS, ObsNorm, check_obs_norm
 from distillhub.evaluate.rollout import run_episodes
 from distillhub.evaluate.stats import summarize
 from distillhub.learners.distributions import Distribution, get_distribution
@@ -21,7 +22,7 @@ from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import LearnerBatch
 
 __all__ = [
-    "PRECISIONS", "RANDOM_AGENT", "CellResult", "cell_seeds", "evaluate", "evaluate_random", "play_dtype", "play_task",
+    "OBS_NORMS", "PRECISIONS", "RANDOM_AGENT", "CellResult", "cell_seeds", "evaluate", "evaluate_random", "play_dtype", "play_task",
     "score_policies", "scoring_task",
 ]
 
@@ -146,7 +147,7 @@ def evaluate(
     max_envs: int = 20_000,
     on_step: Callable[[int, int], None] | None = None,
     max_steps: int | None = None,
-    obs_norm: str = "auto",
+    obs_norm: str | ObsNorm = "auto",
     warmup_steps: int = 1000,
     env: str | Task | None = None,
     precision: str = "float32",
@@ -161,9 +162,13 @@ def evaluate(
     ``precision`` is the dtype the trained learners play in: ``float32``, or ``bfloat16`` for Atari
     (training stays float32; see ``CNNBatch.cast`` for how little the action probabilities move).
     ``pipeline`` plays an Atari dataset on another preprocessing pipeline than its card's (see
-    :func:`play_task`).
+    :func:`play_task`). ``obs_norm`` says where a MuJoCo dataset's observation statistics come from:
+    ``auto`` (the dataset's), ``dataset``, ``warmup``, ``fixed-point`` or an object such as
+    ``FixedPoint(tol=1e-3)`` (see :mod:`distillhub.evaluate.obsnorm`); ``warmup_steps`` is the warm-up's
+    length for the named methods.
     """
     scoring_task(dataset, env)
+    check_obs_norm(obs_norm, dataset)
     dtype = play_dtype(precision, dataset)
     task = play_task(dataset, pipeline)
     dist = get_distribution(distribution) if isinstance(distribution, str) else distribution
@@ -238,33 +243,19 @@ def play_dtype(precision: str, dataset: Dataset) -> torch.dtype:
     return PRECISIONS[precision]
 
 
-OBS_NORMS = ("auto", "dataset", "warmup")
 PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
 def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int, n_episodes: int, seed: int, device,
-                       max_steps: int | None, obs_norm: str, warmup_steps: int, on_step=None) -> CellResult:
+                       max_steps: int | None, obs_norm: str | ObsNorm, warmup_steps: int, on_step=None) -> CellResult:
     """Continuous control: Gaussian learners (MLP mean + state-independent log-std), actions sampled
-    from Normal(mean, exp(log_std)) and clipped to the action bounds."""
-    from distillhub.envs.mujoco import RunningNorm
+    from Normal(mean, exp(log_std)) and clipped to the action bounds. The observation statistics come
+    from ``obs_norm`` (see :mod:`distillhub.evaluate.obsnorm`), computed after the learners are trained
+    (the warm-up and fixed-point estimates play them) and frozen while they are scored."""
+    from distillhub.evaluate.obsnorm import LearnerPlay, get_obs_norm
 
     task = dataset.task
-    if obs_norm not in OBS_NORMS:
-        raise DistillhubError(f"--obs-norm must be one of {', '.join(OBS_NORMS)}, got `{obs_norm}`")
-    has_stats = "obs_mean" in dataset.extras and "obs_var" in dataset.extras
-    if obs_norm == "dataset" or (obs_norm == "auto" and has_stats):
-        if not has_stats:
-            raise DistillhubError(f"dataset `{dataset.name}` has no obs_mean/obs_var; pass --obs-norm warmup to estimate them")
-        norm = RunningNorm(task.obs_dim, dataset.extras["obs_mean"], dataset.extras["obs_var"], frozen=True)
-        note = "observation normalisation: the dataset's frozen obs_mean/obs_var"
-    elif obs_norm == "warmup":
-        norm = RunningNorm(task.obs_dim)
-        note = f"observation normalisation: estimated by a {warmup_steps}-step warm-up (running mean/var), then frozen"
-    else:
-        raise DistillhubError(
-            f"dataset `{dataset.name}` ships no observation statistics (obs_mean/obs_var); pass --obs-norm warmup to "
-            "estimate them by a warm-up with a running normaliser before scoring"
-        )
+    method = get_obs_norm(obs_norm, dataset, warmup_steps=warmup_steps)
     init_seed, episode_seed = cell_seeds(seed)
     g_init = torch.Generator().manual_seed(init_seed)
     g_ep = torch.Generator(device=device).manual_seed(episode_seed)
@@ -281,10 +272,8 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
         return mean + std * torch.randn(mean.shape, generator=g, device=mean.device)
 
     with torch.no_grad():
-        if obs_norm == "warmup" or (obs_norm == "auto" and not has_stats):
-            score_policies(batch.forward, task, n_learners, 1, generator=g_ep, device=device,
-                           max_steps=warmup_steps, sample=gaussian, norm=norm)
-            norm.frozen = True
+        play = LearnerPlay(task, batch.forward, gaussian, n_learners, seed, device, g_ep)
+        norm, note = method.norm(dataset, play)
         s = score_policies(batch.forward, task, n_learners, n_episodes, generator=g_ep, device=device,
                            max_steps=max_steps, sample=gaussian, norm=norm, on_step=on_step)
     return CellResult(dataset.name, dist.name, n_learners, n_episodes, seed, batch.unsort(s).cpu().double().numpy(),

@@ -16,10 +16,11 @@ from distillhub.dataset import Dataset
 from distillhub.envs.tasks import parse_task
 from distillhub.errors import DistillhubError, InvalidSpecError, UnknownNameError
 from distillhub.evaluate.core import RANDOM_AGENT, evaluate, evaluate_random, play_task
+from distillhub.evaluate.obsnorm import ObsNorm
 from distillhub.learners.distributions import Distribution, get_distribution, grid_distributions, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
 
-__all__ = ["evaluate_table", "evaluate_arch_grid", "Experiment", "load_experiment", "run_experiment", "render", "FORMATS"]
+__all__ = ["FORMATS", "Experiment", "evaluate_arch_grid", "evaluate_table", "load_experiment", "render", "run_experiment"]
 
 FORMATS = ("table", "md", "csv", "latex", "json")
 
@@ -39,7 +40,7 @@ def evaluate_table(
     random_agent: bool = False,
     progress: bool = False,
     max_steps: int | None = None,
-    obs_norm: str = "auto",
+    obs_norm: str | dict | ObsNorm = "auto",
     precision: str = "float32",
     pipeline: str | None = None,
 ) -> pd.DataFrame:
@@ -114,13 +115,14 @@ class Experiment:
     seed: int = 0
     notes: list[str] = field(default_factory=list)
     paper: dict[str, Any] = field(default_factory=dict)
-    obs_norm: str = "auto"
+    obs_norm: str | dict = "auto"  # a name (auto, dataset, warmup, fixed-point) or {method: fixed-point, tol: ...}
     random_agent: bool = False
     mirror: str = ""
     rows: list[dict[str, Any]] = field(default_factory=list)
     columns: list[str] = field(default_factory=list)
     convergence: bool = False
     runs: list[dict[str, str]] = field(default_factory=list)
+    within: list[dict[str, Any]] = field(default_factory=list)  # comparison: {column, paper, sigmas} checks
 
     def resolve(self, ref: str) -> Path:
         p = Path(ref)
@@ -254,11 +256,46 @@ def _comparison(exp: Experiment, n: int, m: int, seed: int, device, progress: bo
     long = pd.DataFrame(long_rows)
     wide = pivot(long, index="dataset", columns="distribution", order=[r["label"] for r in exp.rows])
     wide = wide[[c for c in exp.columns if c in wide.columns]].fillna("—")
+    if exp.within:
+        counts = {}
+        for check in exp.within:
+            label, verdicts = within_paper(exp, long, check)
+            wide[label] = ["—" if verdicts.get(lab) is None else ("yes" if verdicts[lab] else "no") for lab in wide.index]
+            judged = [v for v in verdicts.values() if v is not None]
+            counts[label] = f"{sum(judged)} of {len(judged)}"
+        total = pd.DataFrame({c: [counts.get(c, "")] for c in wide.columns}, index=["rows within (count)"])
+        wide = pd.concat([wide, total])
     if exp.convergence:
         extra = pd.DataFrame({c: {f"{lab} (epochs to convergence)": "" if conv.get((lab, c)) is None else str(conv[(lab, c)])
                                   for lab in wide.index} for c in wide.columns})
         wide = pd.concat([wide, extra])
     return long, wide
+
+
+def within_paper(exp: Experiment, long: pd.DataFrame, check: dict[str, Any]) -> tuple[str, dict[str, bool | None]]:
+    """A comparison's ``within`` check ``{column, paper, sigmas (default 2), label}``: for each row, is
+    ``column``'s mean within ``paper``'s mean ± ``sigmas`` x its std (``None`` where either number or the
+    paper's std is missing)? Returns the check's column label and the verdict per row, and records each
+    verdict as ``within_paper`` on ``column``'s long rows (in place)."""
+    bad = sorted(k for k in ("column", "paper") if check.get(k) not in exp.columns)
+    extra = sorted(set(check) - {"column", "paper", "sigmas", "label"})
+    if bad or extra:
+        raise DistillhubError(f"{exp.path}: a `within` check needs `column` and `paper` naming columns of the table "
+                              f"(optionally `sigmas` and `label`); got {check}")
+    col, ref, k = check["column"], check["paper"], float(check.get("sigmas", 2))
+    label = check.get("label", f"{col} within ±{k:g} std of {ref}")
+    if "within_paper" not in long.columns:
+        long["within_paper"] = pd.Series(None, index=long.index, dtype=object)
+    verdicts: dict[str, bool | None] = {}
+    for lab in dict.fromkeys(r["label"] for r in exp.rows):
+        ours = long[(long["dataset"] == lab) & (long["distribution"] == col)]
+        paper = long[(long["dataset"] == lab) & (long["distribution"] == ref)]
+        ok = None
+        if len(ours) and len(paper) and pd.notna(paper["std"].iloc[0]) and pd.notna(ours["mean"].iloc[0]):
+            ok = bool(abs(float(ours["mean"].iloc[0]) - float(paper["mean"].iloc[0])) <= k * float(paper["std"].iloc[0]))
+            long.loc[ours.index, "within_paper"] = ok
+        verdicts[lab] = ok
+    return label, verdicts
 
 
 def _cost(exp: Experiment):
@@ -333,4 +370,4 @@ def brief(long: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-__all__ += ["pivot", "brief", "RANDOM_AGENT"]
+__all__ += ["RANDOM_AGENT", "brief", "pivot", "within_paper"]
