@@ -27,7 +27,8 @@ def _cli(*args, check=True, **kw):
 
 def _curves(path: Path):
     with open(path) as f:
-        return [{k: v for k, v in r.items() if k != "seconds"} for r in csv.DictReader(f)]
+        # wall-clock columns (total seconds, per-phase t_*) differ between runs; everything else must not
+        return [{k: v for k, v in r.items() if k != "seconds" and not k.startswith("t_")} for r in csv.DictReader(f)]
 
 
 def kill_after_checkpoint(args, out, total: str, *, every: str = "2") -> None:

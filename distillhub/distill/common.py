@@ -12,7 +12,25 @@ from torch import nn
 
 from distillhub.evaluate.rollout import sample_actions
 
-__all__ = ["make_critic", "Rollout", "collect_rollout", "gae", "ppo_policy_loss", "clipped_surrogate", "EpisodeTracker"]
+__all__ = ["autocast", "make_critic", "Rollout", "collect_rollout", "gae", "ppo_policy_loss", "clipped_surrogate", "EpisodeTracker"]
+
+
+PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
+
+
+def autocast(precision: str, device: str | torch.device = "cpu"):
+    """The forward passes' compute dtype as a context: ``torch.autocast`` for ``bfloat16`` (matmuls and
+    convolutions in bfloat16, reductions and losses in float32), nothing for ``float32``."""
+    import contextlib
+
+    from distillhub.errors import DistillhubError
+
+    if precision not in PRECISIONS:
+        raise DistillhubError(f"--precision must be one of {', '.join(PRECISIONS)}, got `{precision}`")
+    dtype = PRECISIONS[precision]
+    if dtype is None:
+        return contextlib.nullcontext()
+    return torch.autocast(torch.device(device).type, dtype=dtype)
 
 
 def make_critic(obs_dim: int, generator: torch.Generator, *, h: int = 64, L: int = 2) -> nn.Sequential:

@@ -28,7 +28,7 @@ from distillhub.evaluate.rollout import sample_actions
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward, sgd_step
 
-__all__ = ["DistilledData", "MLPLearner", "GaussianLearner", "CNNLearner", "learner_family", "make_critic",
+__all__ = ["EncoderCritic", "DistilledData", "MLPLearner", "GaussianLearner", "CNNLearner", "learner_family", "make_critic",
            "categorical", "gaussian", "Policy"]
 
 Params = tuple[torch.Tensor, ...]
@@ -173,11 +173,20 @@ class CNNLearner:
         grads = torch.func.grad(loss)(theta0)
         return tuple(p - data.inner_lr * gr for p, gr in zip(theta0, grads))
 
-    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData):
-        from distillhub.learners.cnn import cnn_learner_forward, encoder_forward
+    def encode(self, obs: torch.Tensor, data: DistilledData) -> torch.Tensor:
+        """The distilled encoder's features of ``obs`` (the frames themselves at level 0)."""
+        from distillhub.learners.cnn import encoder_forward
 
-        h = encoder_forward(data.encoder, obs, self.level) if self.level else obs
+        return encoder_forward(data.encoder, obs, self.level) if self.level else obs
+
+    def head(self, theta: Params, h: torch.Tensor) -> torch.Tensor:
+        """The learner's logits from encoder features ``h``."""
+        from distillhub.learners.cnn import cnn_learner_forward
+
         return cnn_learner_forward(theta, h, self.level, shared=True).squeeze(0)
+
+    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData):
+        return self.head(theta, self.encode(obs, data))
 
 
 def learner_family(task: Task, level: int = 0) -> MLPLearner | GaussianLearner | CNNLearner:
@@ -219,6 +228,42 @@ class NatureCNN(nn.Module):
         for conv in self.convs:
             x = F.relu(conv(x))
         return self.head(F.relu(self.fc(x.flatten(1))))
+
+
+class EncoderCritic(nn.Module):
+    """The value network as alpha_a's layers ``[level, 5)`` with one output (gain 1.0, hidden layers
+    orthogonal with gain sqrt(2)) above the *distilled encoder*, the shared trunk of CleanRL's Atari PPO:
+    the value loss and the policy loss train the encoder together (PPMO adds them into one backward
+    pass), and the critic's own convolutions, the largest single cost of an Atari meta-epoch on a CPU,
+    are gone. The encoder belongs to the dataset (and its checkpoint); only the head is this module's."""
+
+    def __init__(self, encoder: dict[str, nn.Parameter], level: int, g: torch.Generator) -> None:
+        from distillhub.learners.cnn import N_LAYERS, _shapes
+
+        super().__init__()
+        if not 1 <= level < N_LAYERS:
+            raise ValueError(f"an encoder critic needs an encoder level in 1..4, got {level}")
+        self.level = level
+        self._encoder = encoder  # not registered: DistilledData owns, optimises and saves it
+        params = []
+        layers = _shapes(1)[level:]
+        for i, (kind, shape) in enumerate(layers):
+            w = torch.empty(shape[0], math.prod(shape[1:]))
+            nn.init.orthogonal_(w, gain=1.0 if i == len(layers) - 1 else math.sqrt(2), generator=g)
+            w = w.reshape(shape) if kind == "conv" else w.T
+            params += [nn.Parameter(w.unsqueeze(0).contiguous()), nn.Parameter(torch.zeros(1, shape[0]))]
+        self.params = nn.ParameterList(params)
+
+    def head(self, h: torch.Tensor) -> torch.Tensor:
+        """Values ``[B, 1]`` from the encoder's features ``h``."""
+        from distillhub.learners.cnn import cnn_learner_forward
+
+        return cnn_learner_forward(tuple(self.params), h, self.level, shared=True).squeeze(0)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        from distillhub.learners.cnn import encoder_forward
+
+        return self.head(encoder_forward(self._encoder, obs, self.level))
 
 
 def make_critic(task: Task, g: torch.Generator) -> nn.Module:

@@ -20,10 +20,10 @@ from typing import Any
 import torch
 
 from distillhub.dataset import Dataset
-from distillhub.distill.common import EpisodeTracker, clipped_surrogate, collect_rollout
-from distillhub.distill.policies import DistilledData, init_encoder, learner_family, make_critic
+from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout
+from distillhub.distill.policies import DistilledData, EncoderCritic, init_encoder, learner_family, make_critic
 from distillhub.distill.runlog import (
-    code_version, drive, hardware, plot_curves, save_checkpoint, start, write_curves, write_run_summary,
+    PhaseClock, code_version, drive, hardware, plot_curves, save_checkpoint, start, write_curves, write_run_summary,
 )
 from distillhub.distill.settings import PPMOSettings
 from distillhub.envs.tasks import Task, atari_task, cartpole_task, mujoco_task
@@ -47,7 +47,7 @@ def task_of(settings) -> Task:
     if settings.family == "atari":
         game = {g.lower(): g for g in ("Centipede", "MsPacman", "Pong", "SpaceInvaders")}.get(settings.game.lower(),
                                                                                             settings.game)
-        return atari_task(game, "ale-vector")
+        return atari_task(game, "gymnasium")
     if settings.family == "mujoco":
         env, _, version = settings.env.rpartition("-")
         if version not in ("v4", "v5") or not env:
@@ -85,6 +85,7 @@ class PPMORun:
         if not 0 <= level <= 4:
             raise DistillhubError(f"--encoder-level must be 0..4 (5 would leave no learner: that is plain RL, "
                                   f"`distillhub rl atari`), got {level}")
+        autocast(self.s.precision)  # an unknown precision fails here, before any environment starts
         self.name = name or default_name(self.s, self.task)
         self.out = Path(out_dir)
         self.dist = get_distribution(self.s.distribution)
@@ -121,8 +122,18 @@ class PPMORun:
         )
         if s.init_from:
             self._load_init(Path(s.init_from))
-        self.critic = make_critic(task, self.g)
-        self.opt_data = torch.optim.Adam(self.data.parameters(), lr=s.lr, eps=s.adam_eps)
+        if s.critic not in ("auto", "separate", "encoder"):
+            raise DistillhubError(f"--critic must be auto, separate or encoder, got `{s.critic}`")
+        self.shared_critic = s.critic == "encoder" or (s.critic == "auto" and s.encoder_level > 0)
+        if self.shared_critic and not s.encoder_level:
+            raise DistillhubError("--critic encoder needs an encoder: pass --encoder-level 1..4 (or --critic separate)")
+        self.critic = EncoderCritic(self.data.encoder, s.encoder_level, self.g) if self.shared_critic else \
+            make_critic(task, self.g)
+        groups: list[Any] = self.data.parameters()
+        if s.inner_lr_lr:  # the inner lr on its own, slower step (Adam moves a lone scalar at its full lr)
+            groups = [{"params": [p for p in groups if p is not self.data.inner_lr]},
+                      {"params": [self.data.inner_lr], "lr": s.inner_lr_lr}]
+        self.opt_data = torch.optim.Adam(groups, lr=s.lr, eps=s.adam_eps)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=s.lr, eps=s.adam_eps)
         self.obs = self.env.reset(self.g)
         self.tracker = EpisodeTracker(s.n_envs)
@@ -184,46 +195,33 @@ class PPMORun:
     # ------------------------------------------------------------------ one meta-epoch
     def meta_epoch(self) -> dict[str, Any]:
         s, data, learner = self.s, self.data, self.learner
+        amp = autocast(s.precision)
+        clock = PhaseClock()
         spec = self.dist.sample(1, self.g)[0]
         theta0 = learner.init(spec, self.g)
-        if getattr(self.env, "fresh_each_rollout", False):
-            self.obs = self.env.reset(self.g)
-        with torch.no_grad():
+        with torch.no_grad(), amp:
             theta1 = learner.train(theta0, data, spec)
 
         def policy(obs: torch.Tensor):
             return learner.forward(theta1, obs, spec, data)
 
-        roll, self.obs = collect_rollout(
-            policy, self.critic, self.env, self.obs, s.n_steps, self.g, self.tracker,
-            gamma=s.gamma, gae_lambda=s.gae_lambda, sample=learner.policy.sample,
-        )
+        with clock("t_rollout"), amp:
+            roll, self.obs = collect_rollout(
+                policy, self.critic, self.env, self.obs, s.n_steps, self.g, self.tracker,
+                gamma=s.gamma, gae_lambda=s.gae_lambda, sample=learner.policy.sample,
+            )
         flat = roll.flat()
         n = flat.logprobs.shape[0]
         stats: dict[str, float] = {"pg_loss": 0.0, "v_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clipfrac": 0.0}
         updates = 0
-        params = data.parameters()
         for _ in range(s.policy_epochs):
             perm = torch.randperm(n, generator=self.g)
             for lo in range(0, n, s.minibatch):
                 mb = perm[lo : lo + s.minibatch]
-                theta = learner.train(theta0, data, spec)
-                logp, entropy = learner.policy.log_prob_entropy(learner.forward(theta, flat.obs[mb], spec, data),
-                                                                flat.actions[mb])
-                loss, st = clipped_surrogate(logp, flat.logprobs[mb], flat.advantages[mb], entropy,
-                                             clip=s.clip, ent_coef=s.ent_coef)
-                self.opt_data.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(params, s.max_grad_norm)
-                self.opt_data.step()
-                with torch.no_grad():
-                    data.inner_lr.clamp_(min=s.inner_lr_min)
-                v = self.critic(flat.obs[mb]).squeeze(-1)
-                v_loss = 0.5 * (v - flat.returns[mb]).pow(2).mean()
-                self.opt_critic.zero_grad(set_to_none=True)
-                (s.vf_coef * v_loss).backward()
-                torch.nn.utils.clip_grad_norm_(self.critic.parameters(), s.max_grad_norm)
-                self.opt_critic.step()
+                if self.shared_critic:
+                    _, st, v_loss = self._joint_update(theta0, spec, flat, mb, amp, clock)
+                else:
+                    _, st, v_loss = self._update(theta0, spec, flat, mb, amp, clock)
                 for key in ("pg_loss", "entropy", "approx_kl", "clipfrac"):
                     stats[key] += float(st[key])
                 stats["v_loss"] += float(v_loss.detach())
@@ -233,7 +231,60 @@ class PPMORun:
         if data.y_logstd is not None:
             row["log_std"] = float((2.0 * data.inner_lr * data.y_logstd / data.y_logstd.numel()).mean().detach())
         row["train_return"] = self.tracker.mean
+        row.update(clock.seconds)
         return row
+
+    def _update(self, theta0, spec, flat, mb, amp, clock):
+        """One minibatch: the meta-gradient of the clipped loss into the dataset, then the separate
+        critic's value loss the ordinary way."""
+        s, data, learner = self.s, self.data, self.learner
+        with clock("t_meta_forward"), amp:
+            theta = learner.train(theta0, data, spec)
+            logp, entropy = learner.policy.log_prob_entropy(learner.forward(theta, flat.obs[mb], spec, data),
+                                                            flat.actions[mb])
+            loss, st = clipped_surrogate(logp.float(), flat.logprobs[mb], flat.advantages[mb], entropy.float(),
+                                         clip=s.clip, ent_coef=s.ent_coef)
+        with clock("t_meta_backward"):
+            self.opt_data.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(data.parameters(), s.max_grad_norm)
+            self.opt_data.step()
+            with torch.no_grad():
+                data.inner_lr.clamp_(min=s.inner_lr_min)
+        with clock("t_critic"):
+            with amp:
+                v = self.critic(flat.obs[mb]).squeeze(-1).float()
+            v_loss = 0.5 * (v - flat.returns[mb]).pow(2).mean()
+            self.opt_critic.zero_grad(set_to_none=True)
+            (s.vf_coef * v_loss).backward()
+            torch.nn.utils.clip_grad_norm_(self.critic.parameters(), s.max_grad_norm)
+            self.opt_critic.step()
+        return loss, st, v_loss
+
+    def _joint_update(self, theta0, spec, flat, mb, amp, clock):
+        """One minibatch with the encoder critic: the observations are encoded once, the policy and the
+        value head read the same features, and one backward pass takes the clipped loss plus the value
+        loss into the dataset (encoder included) and the value head."""
+        s, data, learner = self.s, self.data, self.learner
+        with clock("t_meta_forward"), amp:
+            theta = learner.train(theta0, data, spec)
+            h = learner.encode(flat.obs[mb], data)
+            logp, entropy = learner.policy.log_prob_entropy(learner.head(theta, h), flat.actions[mb])
+            loss, st = clipped_surrogate(logp.float(), flat.logprobs[mb], flat.advantages[mb], entropy.float(),
+                                         clip=s.clip, ent_coef=s.ent_coef)
+            v = self.critic.head(h).squeeze(-1).float()
+            v_loss = 0.5 * (v - flat.returns[mb]).pow(2).mean()
+        with clock("t_meta_backward"):
+            self.opt_data.zero_grad(set_to_none=True)
+            self.opt_critic.zero_grad(set_to_none=True)
+            (loss + s.vf_coef * v_loss).backward()
+            torch.nn.utils.clip_grad_norm_(data.parameters(), s.max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(self.critic.parameters(), s.max_grad_norm)
+            self.opt_data.step()
+            self.opt_critic.step()
+            with torch.no_grad():
+                data.inner_lr.clamp_(min=s.inner_lr_min)
+        return loss, st, v_loss
 
     # ------------------------------------------------------------------ driver
     def _norm_stats(self) -> dict[str, torch.Tensor]:
@@ -258,14 +309,18 @@ class PPMORun:
                 "kind": "frozen running mean/variance from distillation", "clip": 10.0, "epsilon": 1e-8}
         return ds
 
-    def _evaluate(self, ds: Dataset, n: int, m: int, seed: int):
+    def _evaluate(self, ds: Dataset, n: int, m: int, seed: int, *, fast: bool = False):
+        """The evaluator's cell on ``ds``. ``fast`` (periodic model selection on Atari): played through
+        ale-py's C++ emulators in bfloat16, several times faster than the card's gymnasium pipeline, with
+        the same frames except right after a reset; the card's result always uses the card's pipeline."""
+        extra = {"pipeline": "ale-vector", "precision": "bfloat16"} if fast and self.task.family == "atari" else {}
         return evaluate(ds, self.s.distribution, n_learners=n, n_episodes=m, seed=seed,
-                        max_steps=self.s.eval_max_steps or None)
+                        max_steps=(self.s.eval_max_steps or None) if fast else None, **extra)
 
     def periodic_eval(self) -> float:
         snapshot = {**self.data.tensors(), **self._norm_stats()}
         score = float(self._evaluate(self.current_dataset(snapshot), self.s.eval_learners, self.s.eval_episodes,
-                                     SELECTION_SEED).scores.mean())
+                                     SELECTION_SEED, fast=True).scores.mean())
         if self.best is None or score >= self.best["score"]:
             self.best = {"score": score, "epoch": self.epoch, "tensors": snapshot, "elapsed": self.elapsed}
         return score

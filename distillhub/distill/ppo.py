@@ -13,7 +13,7 @@ from typing import Any
 
 import torch
 
-from distillhub.distill.common import EpisodeTracker, clipped_surrogate, collect_rollout
+from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout
 from distillhub.distill.policies import learner_family, make_critic
 from distillhub.distill.ppmo import check_resume_settings, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
@@ -34,6 +34,7 @@ class PPORun:
         self.task = task_of(settings)
         self.out = Path(out_dir)
         self.spec = LearnerSpec.parse(settings.learner)
+        autocast(settings.precision)  # an unknown precision fails here, before any environment starts
         s, task = self.s, self.task
         self.family = learner_family(task, 0)
         self.g = torch.Generator().manual_seed(s.seed)
@@ -74,10 +75,11 @@ class PPORun:
 
     def epoch_step(self) -> dict[str, Any]:
         s = self.s
-        if getattr(self.env, "fresh_each_rollout", False):
-            self.obs = self.env.reset(self.g)
-        roll, self.obs = collect_rollout(self.policy, self.critic, self.env, self.obs, s.n_steps, self.g, self.tracker,
-                                         gamma=s.gamma, gae_lambda=s.gae_lambda, sample=self.family.policy.sample)
+        amp = autocast(s.precision)
+        with amp:
+            roll, self.obs = collect_rollout(self.policy, self.critic, self.env, self.obs, s.n_steps, self.g,
+                                             self.tracker, gamma=s.gamma, gae_lambda=s.gae_lambda,
+                                             sample=self.family.policy.sample)
         flat = roll.flat()
         n = flat.logprobs.shape[0]
         acc = {"pg_loss": 0.0, "v_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0}
@@ -86,10 +88,12 @@ class PPORun:
             perm = torch.randperm(n, generator=self.g)
             for lo in range(0, n, s.minibatch):
                 mb = perm[lo : lo + s.minibatch]
-                logp, entropy = self.family.policy.log_prob_entropy(self.policy(flat.obs[mb]), flat.actions[mb])
-                loss, st = clipped_surrogate(logp, flat.logprobs[mb], flat.advantages[mb], entropy,
+                with amp:
+                    logp, entropy = self.family.policy.log_prob_entropy(self.policy(flat.obs[mb]), flat.actions[mb])
+                    value = self.critic(flat.obs[mb]).squeeze(-1).float()
+                loss, st = clipped_surrogate(logp.float(), flat.logprobs[mb], flat.advantages[mb], entropy.float(),
                                              clip=s.clip, ent_coef=s.ent_coef)
-                v_loss = 0.5 * (self.critic(flat.obs[mb]).squeeze(-1) - flat.returns[mb]).pow(2).mean()
+                v_loss = 0.5 * (value - flat.returns[mb]).pow(2).mean()
                 self.opt.zero_grad(set_to_none=True)
                 (loss + s.vf_coef * v_loss).backward()
                 torch.nn.utils.clip_grad_norm_([*self.params, *self.critic.parameters()], s.max_grad_norm)

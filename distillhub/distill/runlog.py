@@ -15,8 +15,26 @@ import torch
 
 from distillhub.errors import DistillhubError
 
-__all__ = ["save_checkpoint", "load_checkpoint", "write_curves", "plot_curves", "hardware", "code_version", "sigterm_as_interrupt",
+__all__ = ["PhaseClock", "save_checkpoint", "load_checkpoint", "write_curves", "plot_curves", "hardware", "code_version", "sigterm_as_interrupt",
            "write_run_summary"]
+
+
+class PhaseClock:
+    """Wall seconds spent in named phases of one (meta-)epoch: ``with clock("t_rollout"): ...``; the
+    totals (``seconds``) go into the curves, so a run shows where its time went."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, name: str):
+        import time
+
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = round(self.seconds.get(name, 0.0) + time.perf_counter() - t0, 4)
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:

@@ -65,6 +65,10 @@ class _Common:
     """torch CPU threads (small tensors run fastest on one)."""
     eval_max_steps: int = 0
     """Cap on the agent steps of each periodic-evaluation episode (0: the environment's own limit)."""
+    precision: str = "float32"
+    """Compute dtype of the networks' forward passes (float32 or bfloat16, by autocast; parameters, optimiser
+    state and losses stay float32). bfloat16 runs Atari's convolutions about 3x faster on CPUs with AMX /
+    AVX512-BF16 and on GPUs; elsewhere it can be slower."""
 
 
 @dataclass
@@ -81,6 +85,11 @@ class PPMOSettings(_Common):
     """Initial learned inner learning rate."""
     inner_lr_min: float = 1e-6
     """Floor of the learned inner learning rate."""
+    inner_lr_lr: float = 0.0
+    """Adam learning rate of the inner lr alone (0: --lr, like the rest of the dataset). Adam moves a lone
+    scalar by about its full lr every update whatever the gradient's size, so 16 updates a meta-epoch at
+    2.5e-4 can drive the inner lr from 0.02 to its floor in under 100 meta-epochs while the labels are
+    still noise (seen on InvertedDoublePendulum); a smaller rate gives the labels time to become useful."""
     x_init: str = "normal"
     """Initial x: 'normal' (standard normal) or 'states' (real environment states)."""
     encoder_level: int = 0
@@ -92,6 +101,10 @@ class PPMOSettings(_Common):
     """Learners in the final evaluation written to the card."""
     final_episodes: int = 100
     """Episodes per learner in the final evaluation."""
+    critic: str = "auto"
+    """Atari value network: 'separate' (its own alpha_a-shaped CNN, as the paper), 'encoder' (alpha_a's
+    layers [l, 5) above the distilled encoder, trained with it in one backward pass, CleanRL's shared
+    trunk; skips the critic's convolutions), or 'auto' ('encoder' when encoder_level >= 1, else 'separate')."""
 
 
 @dataclass
@@ -114,15 +127,15 @@ _FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
     "cartpole": {},
     "atari": {"clip": 0.1, "n_envs": 8, "n_steps": 128, "minibatch": 256, "x_init": "states", "eval_every": 25,
               "eval_learners": 4, "eval_episodes": 1, "eval_max_steps": 2000, "final_learners": 8,
-              "final_episodes": 1, "meta_epochs": 2000, "k": 0},
+              "final_episodes": 1, "meta_epochs": 2000, "k": 0, "precision": "bfloat16", "inner_lr_lr": 5e-6},
     "mujoco": {"clip": 0.1, "ent_coef": 0.0, "eval_every": 25, "eval_learners": 20, "eval_episodes": 5,
-               "final_learners": 20, "final_episodes": 5, "k": 64},
+               "final_learners": 20, "final_episodes": 5, "k": 64, "inner_lr_lr": 5e-6},
 }
 # settings that mean nothing for a family (hidden from its --help)
 _FAMILY_SKIP = {
-    "cartpole": ("family", "game", "env", "encoder_level", "init_from", "eval_max_steps"),
+    "cartpole": ("family", "game", "env", "encoder_level", "init_from", "eval_max_steps", "precision", "critic"),
     "atari": ("family", "dims", "env"),
-    "mujoco": ("family", "dims", "game", "encoder_level"),
+    "mujoco": ("family", "dims", "game", "encoder_level", "precision", "critic"),
 }
 
 

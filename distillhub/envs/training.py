@@ -164,59 +164,94 @@ class MuJoCoTrainEnv:
 
 
 class AtariTrainEnv:
-    """Atari with the paper's preprocessing for training, through ale-py's ``AtariVectorEnv``.
+    """Atari with the paper's preprocessing for training: one gymnasium reference pipeline
+    (``AtariPreprocessing`` + ``FrameStackObservation(4)`` on ``<Game>NoFrameskip-v4``, the one the
+    authors used) per slot, with *continuing* episodes: a slot keeps its episode across rollouts
+    and meta-epochs and restarts only when the episode ends, as PPO implementations do. Without
+    that a 128-step rollout would only ever see the first seconds of a game.
 
-    Emulator state cannot be saved, so every rollout starts fresh, seeded episodes (``reset`` is
-    called at the start of each meta-epoch); a checkpoint between meta-epochs then resumes exactly.
-    Inside a rollout, finished episodes restart at once (same-step auto-reset).
-    """
-
-    fresh_each_rollout = True
+    ale-py's ``AtariVectorEnv`` cannot save its emulators, so it is used for evaluation only. Here
+    every slot is its own ``ALEInterface`` whose full state (emulator and its RNG,
+    ``cloneState(include_rng=True)``) serialises to bytes, kept in the checkpoint as a ``uint8``
+    tensor (never a pickle), together with what the wrappers hold: the no-op generator, the last two
+    raw screens of the max-pool and the frame stack. ``--resume`` then continues every episode bit for
+    bit. Slot ``i`` is seeded once, at the first ``reset``; later episodes follow from the emulator's
+    own RNG, which the state carries. Episodes are truncated by the emulator at 108,000 frames
+    (27,000 agent steps), as ``NoFrameskip-v4`` does."""
 
     def __init__(self, game: str, n_envs: int, *, noop_max: int = 30) -> None:
-        try:
-            from ale_py.vector_env import AtariVectorEnv
-        except ImportError:
-            raise DistillhubError('Atari needs ale-py: pip install "distillhub[atari]"') from None
-        from distillhub.envs.atari import PAPER_SETTINGS, ale_game_id
+        from distillhub.envs.atari import make_reference_env
 
-        self.env = AtariVectorEnv(ale_game_id(game), n_envs, num_threads=0, autoreset_mode="SameStep",
-                                  **{**PAPER_SETTINGS, "noop_max": noop_max})
-        self.n_actions = int(self.env.single_action_space.n)
-        self._obs: torch.Tensor | None = None
-        self._final: torch.Tensor | None = None
+        self.envs = [make_reference_env(game, noop_max=noop_max) for _ in range(n_envs)]
+        self.n_actions = int(self.envs[0].action_space.n)
+        self._obs = torch.zeros(n_envs, 4, 84, 84)
 
     @staticmethod
-    def _frames(raw) -> torch.Tensor:
-        return torch.from_numpy(np.asarray(raw)).float().div_(255.0)
+    def _pre(env):
+        return env.env  # FrameStackObservation -> AtariPreprocessing
 
     def reset(self, generator: torch.Generator) -> torch.Tensor:
-        raw, _ = self.env.reset(seed=_seed(generator))
-        self._obs = self._frames(raw)
-        return self._obs
+        for i, e in enumerate(self.envs):
+            obs, _ = e.reset(seed=_seed(generator))
+            self._obs[i] = torch.from_numpy(np.asarray(obs))
+        return self._obs.clone()
 
     def step(self, actions: torch.Tensor):
-        raw, reward, term, trunc, info = self.env.step(actions.reshape(-1).to(torch.int64).numpy().astype(np.int32))
-        self._obs = self._frames(raw)
-        term, trunc = torch.from_numpy(np.asarray(term, bool)), torch.from_numpy(np.asarray(trunc, bool))
-        final = self._obs.clone()
-        done = term | trunc
-        if done.any() and "final_obs" in info:  # same-step auto-reset: obs already holds the new episode
-            idx = torch.nonzero(done).flatten()
-            final[idx] = self._frames(np.stack([np.asarray(info["final_obs"][i]) for i in idx.tolist()]))
-        return final, torch.from_numpy(np.asarray(reward, np.float32)), term, trunc & ~term
+        a = actions.reshape(-1).to(torch.int64).tolist()
+        n = len(self.envs)
+        final = torch.empty(n, 4, 84, 84)
+        reward, term, trunc = np.zeros(n, np.float32), np.zeros(n, bool), np.zeros(n, bool)
+        for i, e in enumerate(self.envs):
+            obs, reward[i], term[i], trunc[i], _ = e.step(a[i])
+            final[i] = torch.from_numpy(np.asarray(obs))
+        self._obs = final.clone()
+        term_t, trunc_t = torch.from_numpy(term), torch.from_numpy(trunc)
+        return final, torch.from_numpy(reward), term_t, trunc_t & ~term_t
 
     def reset_done(self, done: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-        return self._obs
+        for i in torch.nonzero(done).flatten().tolist():
+            obs, _ = self.envs[i].reset()  # unseeded: the emulator's RNG (in the state) goes on
+            self._obs[i] = torch.from_numpy(np.asarray(obs))
+        return self._obs.clone()
 
     def get_state(self) -> dict[str, Any]:
-        return {}
+        """Every slot's emulator (bytes as ``uint8``), no-op generator, max-pool screens and stack."""
+        slots = []
+        for e in self.envs:
+            pre, base = self._pre(e), e.unwrapped
+            ale_bytes = base.ale.cloneState(include_rng=True).serialize()
+            rng = base.np_random.bit_generator.state
+            slots.append({
+                "ale": torch.frombuffer(bytearray(ale_bytes), dtype=torch.uint8).clone(),
+                "np_rng": {"state": int(rng["state"]["state"]), "inc": int(rng["state"]["inc"]),
+                           "has_uint32": int(rng["has_uint32"]), "uinteger": int(rng["uinteger"])},
+                "screens": torch.from_numpy(np.stack(pre.obs_buffer).copy()),
+                "lives": int(pre.lives), "game_over": bool(pre.game_over),
+            })
+        return {"slots": slots, "obs": self._obs.clone()}
 
     def set_state(self, st: dict[str, Any]) -> None:
-        pass
+        from collections import deque
+
+        from ale_py import ALEState
+
+        for i, (e, slot) in enumerate(zip(self.envs, st["slots"])):
+            pre, base = self._pre(e), e.unwrapped
+            base.ale.restoreState(ALEState(slot["ale"].numpy().tobytes()))
+            rng = slot["np_rng"]
+            base.np_random.bit_generator.state = {
+                "bit_generator": "PCG64", "state": {"state": rng["state"], "inc": rng["inc"]},
+                "has_uint32": rng["has_uint32"], "uinteger": rng["uinteger"]}
+            for buf, saved in zip(pre.obs_buffer, slot["screens"].numpy()):
+                buf[...] = saved
+            pre.lives, pre.game_over = slot["lives"], slot["game_over"]
+            frames = st["obs"][i].numpy()
+            e.obs_queue = deque([frames[j].copy() for j in range(4)], maxlen=4)
+        self._obs = st["obs"].clone()
 
     def close(self) -> None:
-        self.env.close()
+        for e in self.envs:
+            e.close()
 
 
 def make_train_env(task, n_envs: int):

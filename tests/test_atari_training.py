@@ -1,0 +1,121 @@
+"""Atari training: continuing episodes, exact emulator state in checkpoints, the encoder critic, bfloat16."""
+
+import io
+
+import pytest
+import torch
+
+from distillhub.distill.ppmo import PPMORun
+from distillhub.distill.settings import PPMOSettings, family_defaults
+from distillhub.envs.training import AtariTrainEnv
+from tests.clitools import run_cli
+
+pytest.importorskip("ale_py")
+pytest.importorskip("cv2")
+
+
+def _play(env: AtariTrainEnv, n: int, actions: torch.Generator, resets: torch.Generator):
+    """``n`` random steps; per step the frames' sum, rewards, terminations and truncations."""
+    out = []
+    for _ in range(n):
+        obs, reward, term, trunc = env.step(torch.randint(0, env.n_actions, (len(env.envs),), generator=actions))
+        out.append((float(obs.double().sum()), reward.clone(), term.clone(), trunc.clone()))
+        env.reset_done(term | trunc, resets)
+    return out
+
+
+def test_emulator_state_round_trips_through_a_weights_only_checkpoint():
+    """Save the state mid-episode, play on; a fresh env restored from the saved state (through
+    torch.save / torch.load(weights_only=True), so no pickle) plays the same frames, rewards and
+    episode ends, including episodes that started before the save and ended after it."""
+    actions, resets = torch.Generator().manual_seed(1), torch.Generator().manual_seed(2)
+    env = AtariTrainEnv("SpaceInvaders", 3)
+    env.reset(torch.Generator().manual_seed(0))
+    _play(env, 200, actions, resets)
+    buf = io.BytesIO()
+    torch.save(env.get_state(), buf)
+    saved_gens = actions.get_state(), resets.get_state()
+    reference = _play(env, 700, actions, resets)
+
+    other = AtariTrainEnv("SpaceInvaders", 3)
+    other.reset(torch.Generator().manual_seed(99))  # another game in progress, then overwritten
+    _play(other, 5, torch.Generator().manual_seed(5), torch.Generator())
+    buf.seek(0)
+    other.set_state(torch.load(buf, weights_only=True))
+    actions.set_state(saved_gens[0])
+    resets.set_state(saved_gens[1])
+    resumed = _play(other, 700, actions, resets)
+
+    ends = sum(int((t | u).sum()) for _, _, t, u in reference)
+    assert ends >= 2, "the check needs episodes that end after the save"
+    assert sum(float(r.sum()) for _, r, _, _ in reference) > 0
+    for a, b in zip(reference, resumed):
+        assert a[0] == b[0] and torch.equal(a[1], b[1]) and torch.equal(a[2], b[2]) and torch.equal(a[3], b[3])
+    env.close()
+    other.close()
+
+
+def _tiny(**kw) -> PPMOSettings:
+    base = {**family_defaults(PPMOSettings, "atari"), "family": "atari", "game": "Pong", "k": 4, "encoder_level": 4,
+            "n_envs": 2, "n_steps": 8, "minibatch": 8, "policy_epochs": 1, "eval_every": 0}
+    return PPMOSettings(**{**base, **kw})
+
+
+def test_episodes_continue_across_meta_epochs(tmp_path):
+    """A slot keeps its episode from one meta-epoch to the next (no restart at each rollout)."""
+    run = PPMORun(_tiny(), tmp_path)
+    ale = run.env.envs[0].unwrapped.ale
+    frames = []
+    for _ in range(3):
+        run.meta_epoch()
+        frames.append(ale.getEpisodeFrameNumber())
+    assert frames[0] < frames[1] < frames[2]
+    assert frames[2] >= 3 * 8 * 4  # three rollouts of 8 agent steps, 4 frames each, in one episode
+    run.env.close()
+
+
+@pytest.mark.parametrize("critic,level,joint", [("auto", 4, True), ("auto", 3, True), ("separate", 4, False),
+                                                ("auto", 0, False)])
+def test_critic_choice_and_which_parameters_train(tmp_path, critic, level, joint):
+    """The encoder critic is a head above the distilled encoder, trained with it in one backward pass;
+    'separate' (and full distillation) keep the paper's own alpha_a-shaped critic."""
+    run = PPMORun(_tiny(critic=critic, encoder_level=level), tmp_path)
+    assert run.shared_critic is joint
+    enc_before = {k: v.detach().clone() for k, v in run.data.encoder.items()}
+    head_before = [p.detach().clone() for p in run.critic.parameters()]
+    row = run.meta_epoch()
+    assert all(not torch.equal(a, b.detach()) for a, b in zip(head_before, run.critic.parameters()))
+    for key, value in run.data.encoder.items():
+        assert not torch.equal(enc_before[key], value.detach()), key
+    assert ("t_critic" in row) is not joint and row["t_rollout"] > 0
+    if joint:  # the head has alpha_a's layers [level, 5) with one output, and no convolution of its own below
+        n_params = sum(p.numel() for p in run.critic.parameters())
+        assert n_params == {4: 512 + 1, 3: 3136 * 512 + 512 + 512 + 1}[level]
+    run.env.close()
+
+
+def test_bfloat16_autocast_trains_in_float32_parameters(tmp_path):
+    run = PPMORun(_tiny(precision="bfloat16"), tmp_path)
+    row = run.meta_epoch()
+    assert run.data.x.dtype == torch.float32 and all(v.dtype == torch.float32 for v in run.data.encoder.values())
+    assert torch.isfinite(torch.tensor([row["pg_loss"], row["v_loss"]])).all()
+    run.env.close()
+
+
+BAD = {
+    "unknown-game": (["--game", "Pacmann"], "Atari game"),
+    "level-5": (["--encoder-level", "5"], "plain RL"),
+    "level-negative": (["--encoder-level", "-1"], "--encoder-level must be 0..4"),
+    "encoder-critic-without-encoder": (["--encoder-level", "0", "--critic", "encoder"], "needs an encoder"),
+    "bad-critic": (["--critic", "shared"], "--critic must be"),
+    "bad-precision": (["--precision", "fp8"], "--precision must be"),
+}
+
+
+@pytest.mark.parametrize("extra,message", BAD.values(), ids=BAD.keys())
+def test_bad_atari_settings_get_one_line_and_exit_2(tmp_path, extra, message):
+    args = ["distill", "atari", "--game", "Pong", "--encoder-level", "4", "--meta-epochs", "1", "--n-envs", "1",
+            "--n-steps", "4", "--out", str(tmp_path / "run"), "--no-progress"]
+    proc = run_cli(*args, *extra, check=False)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert message in proc.stderr and "Traceback" not in proc.stderr
