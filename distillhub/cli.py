@@ -113,6 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, help="override the definition's seed")
     t.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     t.add_argument("--results-dir", metavar="DIR", help="where to write NAME.md/.csv/.json (default: eval/results)")
+    t.add_argument("--plot-only", action="store_true",
+                   help="only re-draw NAME.png (heatmap or grouped bars) from the saved NAME.csv; evaluates nothing")
     output_args(t)
 
     i = sub.add_parser("import", help="convert an authors' published .pt file into a distillhub dataset folder",
@@ -180,6 +182,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "source and sha256) and its Markdown body.")
     sh.add_argument("name", metavar="NAME", help="e.g. centipede-k10 or rl2sl/cartpole-3d-k4")
     sh.add_argument("--json", action="store_true", help="print the card's metadata as JSON")
+    sh.add_argument("--plot", action="store_true",
+                    help="draw the instances and their labels to a PNG instead of printing the card (NAME may also "
+                    "be a dataset folder; a registered name is pulled first)")
+    sh.add_argument("-o", "--output", metavar="FILE.png", help="with --plot: the PNG to write (default: ./NAME.png)")
+
+    cu = sub.add_parser("curves", help="overlay the learning curves of runs",
+                        description="Overlay the training return and evaluation score of several runs (their "
+                        "curves.csv) against (meta-)epoch and wall time, to compare seeds or ladder levels.")
+    cu.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders (distillhub distill/rl --out)")
+    cu.add_argument("-o", "--output", metavar="FILE.png", default="curves.png", help="the PNG to write (default: curves.png)")
+    cu.add_argument("--title", help="figure title (default: the runs' names)")
 
     pl = sub.add_parser("pull", help="download, verify, convert and cache datasets",
                         description="Resolve NAME (ours first, then the paper's; NAME@version pins), download the "
@@ -282,11 +295,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 def cmd_table(args: argparse.Namespace) -> int:
     from distillhub.evaluate.tables import load_experiment, render, run_experiment
+    from distillhub.plots import table_plot_from_results, write_table_plot
 
     exp = load_experiment(args.experiment)
+    out_dir = Path(args.results_dir) if args.results_dir else exp.path.parent / "results"
+    if args.plot_only:
+        png = table_plot_from_results(exp, out_dir)
+        print(f"wrote {png}" if png else f"{exp.name}: a {exp.kind} table has no picture; its numbers read better")
+        return 0
     long, wide = run_experiment(exp, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
                                 device=args.device, progress=not args.no_progress)
-    out_dir = Path(args.results_dir) if args.results_dir else exp.path.parent / "results"
     out_dir.mkdir(parents=True, exist_ok=True)
     header = f"# {exp.title}\n\n" + "".join(f"- {n}\n" for n in exp.notes)
     sizes = long[["n_learners", "n_episodes", "seed"]].dropna().drop_duplicates()
@@ -298,8 +316,9 @@ def cmd_table(args: argparse.Namespace) -> int:
     (out_dir / f"{exp.name}.md").write_text(header + render(long, wide, "md") + "\n")
     (out_dir / f"{exp.name}.csv").write_text(render(long, wide, "csv"))
     (out_dir / f"{exp.name}.json").write_text(render(long, wide, "json"))
+    png = write_table_plot(exp, long, out_dir)
     _emit((exp.title + "\n" if args.format == "table" else "") + render(long, wide, args.format), args)
-    print(f"wrote {out_dir / exp.name}.md, .csv and .json", file=sys.stderr)
+    print(f"wrote {out_dir / exp.name}.md, .csv and .json" + (" and .png" if png else ""), file=sys.stderr)
     return 0
 
 
@@ -375,6 +394,14 @@ def cmd_show(args: argparse.Namespace) -> int:
 
     from distillhub.registry.hub import show
 
+    if args.plot or args.output:
+        from distillhub.plots import write_dataset_plot
+
+        if not args.plot:
+            raise InvalidSpecError("-o/--output names the --plot picture: add --plot")
+        path, (w, h) = write_dataset_plot(args.name, args.output)
+        print(f"wrote {path} ({w} x {h} px)")
+        return 0
     info = show(args.name)
     if args.json:
         print(json.dumps({**info["meta"], "cached_path": info["cached_path"]}, indent=2, default=str))
@@ -393,6 +420,15 @@ def cmd_show(args: argparse.Namespace) -> int:
     print("provenance:\n  " + yaml.safe_dump(m["provenance"], sort_keys=False, width=100).replace("\n", "\n  ").rstrip())
     print()
     print(info["body"].rstrip())
+    return 0
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from distillhub.plots import curves_figure, figure_pixels, save_figure
+
+    fig = curves_figure(args.runs, title=args.title)
+    w, h = figure_pixels(fig)
+    print(f"wrote {save_figure(fig, args.output)} ({w} x {h} px, {len(args.runs)} run(s))")
     return 0
 
 
@@ -437,7 +473,7 @@ def cmd_push(args: argparse.Namespace) -> int:
 
 COMMANDS = {"eval": cmd_eval, "table": cmd_table, "import": cmd_import, "distill": cmd_distill, "rl": cmd_rl,
             "list": cmd_list, "search": cmd_search, "show": cmd_show, "pull": cmd_pull, "verify": cmd_verify,
-            "rm": cmd_rm, "push": cmd_push}
+            "rm": cmd_rm, "push": cmd_push, "curves": cmd_curves}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -270,6 +270,12 @@ class Dataset:
         self.card.meta.setdefault("results", []).append({k: _plain(row[k]) for k in keep if k in row})
         self.card.body = default_body(self)
 
+    def plot(self, *, max_instances: int | None = None):
+        """A matplotlib ``Figure`` of the instances and their labels (``distillhub.plots.dataset_figure``)."""
+        from distillhub.plots import dataset_figure
+
+        return dataset_figure(self, max_instances=max_instances)
+
 
 def _version_hint(task: Task, n: int) -> str:
     """For a MuJoCo size that another gymnasium version of the environment observes: say so."""

@@ -19,6 +19,8 @@ __all__ = [
     "InvalidSpecError",
     "ChecksumError",
     "SourceUnavailableError",
+    "OutputPathError",
+    "RunNotFoundError",
     "did_you_mean",
 ]
 
@@ -81,3 +83,24 @@ class SourceUnavailableError(DistillhubError, ConnectionError):
 
 class InvalidSpecError(DistillhubError, ValueError):
     """A malformed learner spec, architecture grid or other textual specification."""
+
+class OutputPathError(DistillhubError, OSError):
+    """An output file that cannot be written there (missing or read-only folder); ``path`` names it."""
+
+    def __init__(self, message: str, *, path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path
+
+    def __str__(self) -> str:  # OSError would otherwise format (errno, strerror)
+        return self.args[0]
+
+
+class RunNotFoundError(DistillhubError, FileNotFoundError):
+    """A run folder (or saved results) that is missing or holds no curves; ``path`` names it."""
+
+    def __init__(self, message: str, *, path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path
+
+    def __str__(self) -> str:
+        return self.args[0]

@@ -49,7 +49,8 @@ def main() -> None:
         card = ds.card.copy()
         card.meta["name"] = f"distillhub/{short}"
         card.meta["source"] = {"kind": "bundled", "path": short}
-        card.body = ds.card.body
+        # the dataset card's preview link is relative to its folder; the index card links the bundled file
+        card.body = ds.card.body.replace("](preview.png)", f"](../../distillhub/data/{short}/preview.png)")
         print(write(card, card.meta["name"]))
 
     for distiller, encoder in PAPER:
