@@ -119,3 +119,62 @@ def test_bad_atari_settings_get_one_line_and_exit_2(tmp_path, extra, message):
     proc = run_cli(*args, *extra, check=False)
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+class _Scripted:
+    """A two-slot environment with fixed large rewards, ending slot 0's episode every third step."""
+
+    def __init__(self) -> None:
+        self.t = 0
+
+    def step(self, actions):
+        self.t += 1
+        end = torch.tensor([self.t % 3 == 0, False])
+        return torch.zeros(2, 3), torch.tensor([250.0, -7.0]), end, torch.zeros(2, dtype=torch.bool)
+
+    def reset_done(self, done, generator):
+        return torch.zeros(2, 3)
+
+
+def test_reward_clip_trains_on_clipped_rewards_and_tracks_the_raw_score():
+    from distillhub.distill.common import EpisodeTracker, collect_rollout
+
+    def rollout(clip: float):
+        tracker = EpisodeTracker(2)
+        roll, _ = collect_rollout(lambda o: torch.zeros(2, 4), lambda o: torch.zeros(2, 1), _Scripted(), torch.zeros(2, 3),
+                                  6, torch.Generator().manual_seed(0), tracker, gamma=1.0, gae_lambda=1.0,
+                                  reward_clip=clip)
+        return roll, tracker
+
+    raw, raw_tracker = rollout(0.0)
+    clipped, clipped_tracker = rollout(1.0)
+    # with a zero critic, gamma = lambda = 1: the return at step 0 of slot 0 is the sum of its episode's rewards
+    assert float(raw.returns[0, 0]) == 750.0 and float(clipped.returns[0, 0]) == 3.0
+    assert float(clipped.returns[0, 1]) == -6.0  # slot 1 never ends: six clipped rewards of -1
+    assert raw_tracker.mean == clipped_tracker.mean == 750.0  # the tracker counts the game score
+
+
+def test_shared_encoder_rollout_equals_separate_policy_and_critic_calls(tmp_path):
+    """Encoding each observation once for the policy and the value head changes no number."""
+    from distillhub.distill.common import EpisodeTracker, collect_rollout
+
+    run = PPMORun(_tiny(), tmp_path)
+    learner, data = run.learner, run.data
+    spec = run.dist.sample(1, torch.Generator().manual_seed(0))[0]
+    theta = learner.init(spec, torch.Generator().manual_seed(1))
+    state, obs = run.env.get_state(), run.obs.clone()
+
+    def go(**kw):
+        run.env.set_state(state)
+        roll, _ = collect_rollout(lambda o: learner.forward(theta, o, spec, data), run.critic, run.env, obs, 5,
+                                  torch.Generator().manual_seed(2), EpisodeTracker(2), gamma=0.99, gae_lambda=0.95,
+                                  sample=learner.policy.sample, **kw)
+        return roll
+
+    with torch.no_grad():
+        a = go()
+        b = go(policy_value=lambda o: (learner.head(theta, learner.encode(o, data)),
+                                       run.critic.head(learner.encode(o, data))))
+    for name in ("obs", "actions", "logprobs", "advantages", "returns"):
+        assert torch.equal(getattr(a, name), getattr(b, name)), name
+    run.env.close()

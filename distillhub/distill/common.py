@@ -104,6 +104,8 @@ def collect_rollout(
     gamma: float,
     gae_lambda: float,
     sample: Callable | None = None,
+    policy_value: Callable | None = None,
+    reward_clip: float = 0.0,
 ) -> tuple[Rollout, torch.Tensor]:
     """Run ``n_steps`` in the auto-resetting batched ``env`` from ``obs``; return the rollout
     (with GAE advantages) and the observation to continue from.
@@ -111,6 +113,9 @@ def collect_rollout(
     ``sample(out, generator) -> (action, logp)`` turns the policy's output into actions
     (default: categorical over logits). A truncated episode (step or return cap reached)
     bootstraps from the critic's value of its final observation; a terminated one does not.
+    ``reward_clip > 0`` trains on rewards clipped to ``[-reward_clip, reward_clip]`` (the tracker still
+    counts the raw game score). ``policy_value(obs) -> (out, value [E, 1])``, where given, replaces ``policy`` and ``critic`` at
+    each step (a policy and critic that share an encoder run it once).
     """
     e = obs.shape[0]
     obs_buf = torch.empty(n_steps, *obs.shape)
@@ -121,7 +126,10 @@ def collect_rollout(
     val_buf = torch.empty(n_steps, e)
     boot_buf = torch.zeros(n_steps, e)
     for t in range(n_steps):
-        out = policy(obs)
+        if policy_value is not None:
+            out, value = policy_value(obs)
+        else:
+            out, value = policy(obs), critic(obs)
         if sample is None:
             action = sample_actions(out, generator)
             logp = torch.log_softmax(out, -1).gather(-1, action[:, None]).squeeze(-1)
@@ -130,12 +138,12 @@ def collect_rollout(
         if act_buf is None:
             act_buf = torch.empty(n_steps, *action.shape, dtype=action.dtype)
         obs_buf[t], act_buf[t], logp_buf[t] = obs, action, logp
-        val_buf[t] = critic(obs).squeeze(-1)
+        val_buf[t] = value.squeeze(-1)
         next_obs, reward, terminated, truncated = env.step(action)
         done = terminated | truncated
         if truncated.any():
             boot_buf[t] = torch.where(truncated, critic(next_obs).squeeze(-1), 0.0)
-        rew_buf[t], done_buf[t] = reward, done.float()
+        rew_buf[t], done_buf[t] = reward.clamp(-reward_clip, reward_clip) if reward_clip else reward, done.float()
         tracker.update(reward, done)
         obs = env.reset_done(done, generator)
     next_value = critic(obs).squeeze(-1)

@@ -205,10 +205,15 @@ class PPMORun:
         def policy(obs: torch.Tensor):
             return learner.forward(theta1, obs, spec, data)
 
+        def policy_value(obs: torch.Tensor):
+            h = learner.encode(obs, data)
+            return learner.head(theta1, h), self.critic.head(h)
+
         with clock("t_rollout"), amp:
             roll, self.obs = collect_rollout(
                 policy, self.critic, self.env, self.obs, s.n_steps, self.g, self.tracker,
                 gamma=s.gamma, gae_lambda=s.gae_lambda, sample=learner.policy.sample,
+                policy_value=policy_value if self.shared_critic else None, reward_clip=s.reward_clip,
             )
         flat = roll.flat()
         n = flat.logprobs.shape[0]

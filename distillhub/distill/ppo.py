@@ -79,7 +79,7 @@ class PPORun:
         with amp:
             roll, self.obs = collect_rollout(self.policy, self.critic, self.env, self.obs, s.n_steps, self.g,
                                              self.tracker, gamma=s.gamma, gae_lambda=s.gae_lambda,
-                                             sample=self.family.policy.sample)
+                                             sample=self.family.policy.sample, reward_clip=s.reward_clip)
         flat = roll.flat()
         n = flat.logprobs.shape[0]
         acc = {"pg_loss": 0.0, "v_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0}

@@ -65,6 +65,10 @@ class _Common:
     """torch CPU threads (small tensors run fastest on one)."""
     eval_max_steps: int = 0
     """Cap on the agent steps of each periodic-evaluation episode (0: the environment's own limit)."""
+    reward_clip: float = 0.0
+    """Train on rewards clipped to [-c, c] (0: raw rewards). Atari trains on clipped rewards as DQN and CleanRL
+    do (Centipede's raw rewards run from 1 to 900, and a value loss in the thousands swamps the encoder's
+    gradients); scores are always the raw game score."""
     precision: str = "float32"
     """Compute dtype of the networks' forward passes (float32 or bfloat16, by autocast; parameters, optimiser
     state and losses stay float32). bfloat16 runs Atari's convolutions about 3x faster on CPUs with AMX /
@@ -127,13 +131,15 @@ _FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
     "cartpole": {},
     "atari": {"clip": 0.1, "n_envs": 8, "n_steps": 128, "minibatch": 256, "x_init": "states", "eval_every": 25,
               "eval_learners": 4, "eval_episodes": 1, "eval_max_steps": 2000, "final_learners": 8,
-              "final_episodes": 1, "meta_epochs": 2000, "k": 0, "precision": "bfloat16", "inner_lr_lr": 5e-6},
+              "final_episodes": 1, "meta_epochs": 2000, "k": 0, "precision": "bfloat16", "inner_lr_lr": 5e-6,
+              "reward_clip": 1.0},
     "mujoco": {"clip": 0.1, "ent_coef": 0.0, "eval_every": 25, "eval_learners": 20, "eval_episodes": 5,
                "final_learners": 20, "final_episodes": 5, "k": 64, "inner_lr_lr": 5e-6},
 }
 # settings that mean nothing for a family (hidden from its --help)
 _FAMILY_SKIP = {
-    "cartpole": ("family", "game", "env", "encoder_level", "init_from", "eval_max_steps", "precision", "critic"),
+    "cartpole": ("family", "game", "env", "encoder_level", "init_from", "eval_max_steps", "precision", "critic",
+                 "reward_clip"),
     "atari": ("family", "dims", "env"),
     "mujoco": ("family", "dims", "game", "encoder_level", "precision", "critic"),
 }
