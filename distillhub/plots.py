@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = [
     "OKABE_ITO",
     "PREVIEW_FILE",
+    "add_preview",
     "atari_action_names",
     "card_text_with_preview",
     "check_output",
@@ -405,6 +406,26 @@ def card_text_with_preview(text: str, link: str = PREVIEW_FILE) -> str:
 def write_preview(ds: Dataset, folder: str | os.PathLike) -> Path:
     """Render ``ds`` to ``folder/preview.png`` (the picture a card embeds) and return the path."""
     return save_figure(dataset_figure(ds), Path(folder) / PREVIEW_FILE)
+
+
+def add_preview(ds: Dataset, folder: str | os.PathLike, staging: str | os.PathLike) -> Path:
+    """For ``push``: put ``preview.png`` into ``staging`` (``folder``'s own when it has one, else drawn
+    from ``ds``) and make ``staging/README.md`` embed it, so the Hub page shows the data."""
+    import shutil
+
+    from distillhub.dataset import CARD_FILE, file_problem
+
+    src, staging = Path(folder) / PREVIEW_FILE, Path(staging)
+    if file_problem(src) is None:
+        shutil.copyfile(src, staging / PREVIEW_FILE)
+    else:
+        write_preview(ds, staging)
+    card = staging / CARD_FILE
+    text = card.read_text(encoding="utf-8")
+    linked = card_text_with_preview(text)
+    if linked != text:
+        card.write_text(linked, encoding="utf-8")
+    return staging / PREVIEW_FILE
 
 
 # ============================================================================================ tables

@@ -230,3 +230,52 @@ def test_bundled_previews_are_committed_small_and_linked():
         assert f"]({PREVIEW_FILE})" in (bundled_path(name) / "README.md").read_text()
         index_card = ROOT / "cards/distillhub" / f"{name}.md"
         assert f"](../../distillhub/data/{name}/{PREVIEW_FILE})" in index_card.read_text()
+
+
+# ----------------------------------------------------------------------------------------- Hub previews
+@pytest.fixture
+def hub(tmp_path, monkeypatch):
+    pytest.importorskip("huggingface_hub")
+    try:
+        from servers import HubServer
+    except ImportError:  # run from the project root as a package
+        from tests.servers import HubServer
+    for k, v in {"HF_TOKEN": "test-token", "HF_XET_CACHE": str(tmp_path / "xet"), "HF_XET_TELEMETRY_ENABLED": "0",
+                 "HF_HOME": str(tmp_path / "hf-home")}.items():
+        monkeypatch.setenv(k, v)
+    with HubServer() as server:
+        monkeypatch.setenv("HF_ENDPOINT", server.endpoint)
+        yield server
+
+
+def test_push_writes_the_preview_and_pull_brings_it_back(hub, tmp_path):
+    from distillhub.registry.hub import pull, push
+
+    bundled = ROOT / "distillhub/data/cartpole-2d-k3"
+    bare = tmp_path / "bare"  # no preview and no link: push draws one and the card gets the link
+    bare.mkdir()
+    shutil.copy(bundled / "dataset.safetensors", bare)
+    linked = (bundled / "README.md").read_text()
+    (bare / "README.md").write_text(linked.replace(f"![preview: the dataset's instances and their labels]"
+                                                   f"({PREVIEW_FILE})\n\n", ""))
+    assert f"]({PREVIEW_FILE})" not in (bare / "README.md").read_text()
+    for folder, repo in [(bundled, "t/cp2d"), (bare, "t/bare")]:
+        repo, rev = push(folder, f"hf://{repo}")
+        ds = pull(f"hf://{repo}@{rev}", progress=False)
+        card = (ds.path / "README.md").read_text()
+        assert card == linked  # the card embeds the picture; nothing else changed
+        png = ds.path / PREVIEW_FILE
+        if folder == bundled:
+            assert png.read_bytes() == (bundled / PREVIEW_FILE).read_bytes()
+        else:
+            _assert_png(png, figure_pixels(ds.plot()))
+    assert not (bare / PREVIEW_FILE).exists()  # push never writes into the folder it publishes
+
+
+def test_pull_of_a_card_whose_repo_lacks_the_preview_still_works(hub):
+    from distillhub.registry.hub import pull
+
+    bundled = ROOT / "distillhub/data/cartpole-2d-k3"
+    rev = hub.commit_files("t/no-png", {f: (bundled / f).read_bytes() for f in ("dataset.safetensors", "README.md")})
+    ds = pull(f"hf://t/no-png@{rev}", progress=False)
+    assert ds.k == 3 and not (ds.path / PREVIEW_FILE).exists()

@@ -168,6 +168,13 @@ def _pull_legacy(entry: IndexEntry, tmp: Path, mirror: Path | None, progress: bo
 def _download_hf_artifact(repo: str, revision: str | None, art: Path, sha: str | None, progress: bool) -> str | None:
     _, commit = hf_download(repo, TENSORS_FILE, art / TENSORS_FILE, sha, revision=revision, progress=progress)
     hf_download(repo, CARD_FILE, art / CARD_FILE, None, revision=commit or revision, progress=progress)
+    from distillhub.plots import PREVIEW_FILE
+
+    if f"]({PREVIEW_FILE})" in (art / CARD_FILE).read_text(encoding="utf-8", errors="replace"):  # the card embeds it
+        try:
+            hf_download(repo, PREVIEW_FILE, art / PREVIEW_FILE, None, revision=commit or revision, progress=False)
+        except DatasetNotFoundError:  # a card linking a picture its repo lacks: the data still pulls
+            pass
     return commit
 
 
@@ -269,6 +276,9 @@ def push(path: str | os.PathLike, to: str, *, token: str | None = None, message:
     with cache.staging() as tmp:  # upload exactly the artifact's two files
         shutil.copy(folder / TENSORS_FILE, tmp / TENSORS_FILE)
         shutil.copy(folder / CARD_FILE, tmp / CARD_FILE)
+        from distillhub.plots import add_preview
+
+        add_preview(ds, folder, tmp)  # and preview.png, which the card embeds so the Hub page shows the data
         try:
             api.create_repo(repo_id=repo, repo_type="dataset", exist_ok=True, private=private)
             info = api.upload_folder(folder_path=str(tmp), repo_id=repo, repo_type="dataset",
