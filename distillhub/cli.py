@@ -129,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--name", help="dataset name in the card")
     i.add_argument("--source-url", help="upstream URL to record (known published files are recognised by sha256)")
     i.add_argument("--encoder", metavar="ENCODER_PT", help="Atari: the authors' encoder_sd.pt that goes with PATH")
+    i.add_argument("--force", action="store_true",
+                   help="replace the distillhub dataset already in OUT (its README.md must be a distillhub card; "
+                   "other files there are left alone). Without it OUT must be new or empty")
 
     d = sub.add_parser("distill", help="distil a dataset with PPMO",
                        description="Distil a dataset with PPMO (the paper's Algorithm 1; Algorithm 2, encoder rollback, "
@@ -323,12 +326,12 @@ def cmd_table(args: argparse.Namespace) -> int:
 
 
 def cmd_import(args: argparse.Namespace) -> int:
-    from distillhub.registry.legacy import import_legacy
+    from distillhub.registry.legacy import import_legacy, save_imported
 
     ds = import_legacy(args.path, task=args.task, k=args.k, name=args.name, source_url=args.source_url,
                        encoder=args.encoder)
     out = Path(args.out) if args.out else Path(ds.name.replace("/", "-"))
-    ds.save(out)
+    save_imported(ds, out, force=args.force)
     print(f"imported {args.path} -> {out} ({ds.name}: {ds.task.name}, k = {ds.k}, inner lr {float(ds.inner_lr):.4g})")
     return 0
 
@@ -445,11 +448,14 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from distillhub.registry.hub import verify
 
     df = verify(args.names or None)
+    for p in df.attrs.get("stale_staging", []):
+        print(f"removed stale staging {p} (left by an interrupted pull)")
     if not len(df):
         print("nothing cached")
         return 0
     for r in df.itertuples():
-        status = "ok" if r.ok else f"MISMATCH: expected {r.expected}, got {r.actual}"
+        status = "ok" if r.ok else f"BROKEN: {r.actual}" if r.expected is None else \
+            f"MISMATCH: expected {r.expected}, got {r.actual}"
         print(f"{r.name}@{r.revision}: {status}")
     return 0 if bool(df["ok"].all()) else 1
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import os
+import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,12 +24,33 @@ from distillhub.envs.tasks import MUJOCO_SIZES, Task, task_from_dict
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
 from distillhub.learners.spec import LearnerSpec
 
-__all__ = ["CARD_FILE", "TENSORS_FILE", "Dataset", "sha256_file"]
+__all__ = ["CARD_FILE", "TENSORS_FILE", "Dataset", "file_problem", "sha256_file"]
 
 TENSORS_FILE = "dataset.safetensors"
 CARD_FILE = "README.md"
 _REQUIRED = ("x", "y", "inner_lr")
 _OPTIONAL = ("y_logstd", "obs_mean", "obs_var")
+
+
+def file_problem(path: str | os.PathLike) -> str | None:
+    """None for a regular file (or a link to one); else what ``path`` is instead, for an error message.
+
+    Checked before a file is opened: a FIFO would block the reader forever and ``/dev/zero`` never ends.
+    """
+    p = Path(path)
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        return f"is a broken link to {os.readlink(p)}" if p.is_symlink() else "is missing"
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc.__class__.__name__})"
+    if stat.S_ISREG(mode):
+        return None
+    kind = ("a folder" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+            else "a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode)
+            else "a socket" if stat.S_ISSOCK(mode) else "a special file")
+    kind += ", not a regular file"
+    return f"is a link to {os.path.realpath(p)}, {kind}" if p.is_symlink() else f"is {kind}"
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -180,8 +202,9 @@ class Dataset:
         if not folder.is_dir():
             raise DatasetNotFoundError(f"no dataset folder at {folder}", name=str(folder))
         for p in (tensors_path, card_path):
-            if not p.is_file():
-                raise InvalidDatasetError(f"{folder} is not a dataset folder: {p.name} is missing", field=p.name)
+            problem = file_problem(p)
+            if problem is not None:
+                raise InvalidDatasetError(f"{folder} is not a dataset folder: {p.name} {problem}", field=p.name)
         try:
             card = parse_card(card_path.read_text(encoding="utf-8"), source=str(card_path))
         except UnicodeDecodeError:

@@ -18,6 +18,7 @@ __all__ = [
     "UnknownNameError",
     "InvalidSpecError",
     "ChecksumError",
+    "OutputExistsError",
     "SourceUnavailableError",
     "OutputPathError",
     "RunNotFoundError",
@@ -72,9 +73,21 @@ class UnknownNameError(DistillhubError, ValueError):
 class ChecksumError(DistillhubError, ValueError):
     """A downloaded or cached file whose sha256 is not the one its card promises."""
 
-    def __init__(self, path: str, expected: str, actual: str) -> None:
-        super().__init__(f"checksum mismatch for {path}: expected sha256 {expected}, got {actual}; nothing was cached")
+    def __init__(self, path: str, expected: str, actual: str, *, message: str | None = None) -> None:
+        super().__init__(message or f"checksum mismatch for {path}: expected sha256 {expected}, got {actual}; "
+                         "nothing was cached")
         self.path, self.expected, self.actual = path, expected, actual
+
+
+class OutputExistsError(DistillhubError, FileExistsError):
+    """An output path that holds something distillhub will not overwrite; ``path`` names it."""
+
+    def __init__(self, message: str, *, path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path
+
+    def __str__(self) -> str:  # FileExistsError would otherwise format (errno, strerror)
+        return self.args[0]
 
 
 class SourceUnavailableError(DistillhubError, ConnectionError):

@@ -63,6 +63,8 @@ _SEGMENT_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _MAX_BODY = 256 * 1024 * 1024  # refuse request bodies above this (413)
 _SOCKET_TIMEOUT = 10.0  # seconds a connection may stay silent before it is dropped
 _CHUNK = 64 * 1024
+_ENDLESS_CAP = 64 * 1024 * 1024  # an "endless" body stops here, so a client that never hangs up still ends
+_STALL_MAX_S = 60.0  # a stalled response gives up after this long even if the server is not stopped
 
 
 def git_blob_oid(data: bytes) -> str:
@@ -297,24 +299,57 @@ class _FileHandler(_BaseHandler):
         }
         if rng is not None:
             headers["Content-Range"] = f"bytes {start}-{end}/{total}"
+        if owner.announce_length is not None:
+            headers["Content-Length"] = str(owner.announce_length)
+        elif owner.endless:
+            del headers["Content-Length"]  # a body that ends when the connection does
+        if self.command == "GET" and owner.gather:
+            owner._gather_wait()
         self._send_head(206 if rng is not None else 200, headers)
         if self.command == "HEAD":
             return
         budget = owner.truncate_after if owner.truncate_after is not None else length
         budget = min(max(budget, 0), length)
+        if owner.endless:
+            budget = length + _ENDLESS_CAP
+        stall = owner.stall_after
+        sent = 0
         try:
-            with open(path, "rb") as f:
-                f.seek(start)
-                while budget > 0:
-                    chunk = f.read(min(_CHUNK, budget))
-                    if not chunk:
-                        break
+            for chunk in self._body(path, start, budget, owner):
+                if stall is not None and sent + len(chunk) >= stall:
+                    self.wfile.write(chunk[: stall - sent])
+                    self.wfile.flush()
+                    owner._released.wait(_STALL_MAX_S)  # hold the connection open, silent, until the server stops
+                    return
+                if owner.trickle_s:
+                    for i in range(len(chunk)):
+                        self.wfile.write(chunk[i : i + 1])
+                        self.wfile.flush()
+                        if owner._released.wait(owner.trickle_s):
+                            return
+                else:
                     self.wfile.write(chunk)
-                    budget -= len(chunk)
+                sent += len(chunk)
             self.wfile.flush()
         except (BrokenPipeError, ConnectionResetError):
             pass
         # close_connection is set: the connection is closed now, short of Content-Length if truncated.
+
+    @staticmethod
+    def _body(path: Path, start: int, budget: int, owner: FileServer):
+        """The file's bytes from ``start`` (then zeros, for an endless body), ``budget`` bytes at most."""
+        with open(path, "rb") as f:
+            f.seek(start)
+            while budget > 0:
+                chunk = f.read(min(_CHUNK, budget))
+                if not chunk:
+                    break
+                budget -= len(chunk)
+                yield chunk
+        while owner.endless and budget > 0 and not owner._released.is_set():
+            chunk = bytes(min(_CHUNK, budget))
+            budget -= len(chunk)
+            yield chunk
 
 
 class FileServer(_BaseServer):
@@ -325,16 +360,56 @@ class FileServer(_BaseServer):
     per request, so a test may set ``server.truncate_after = None`` to "repair the network".
     A single ``Range: bytes=start-[end]`` is honoured (206 + Content-Range), so resuming clients work;
     truncation then applies to each ranged response.
+
+    Misbehaving servers, each also an attribute read per request:
+
+    - ``announce_length``: the ``Content-Length`` to announce instead of the file's (a server that lies);
+    - ``endless``: after the file, zeros until the client hangs up (at most 64 MiB); no ``Content-Length``
+      unless ``announce_length`` gives one;
+    - ``trickle_s``: the body one byte at a time, this many seconds apart;
+    - ``stall_after``: send that many bytes, then hold the connection open and silent until ``stop()``;
+    - ``gather``: hold the first GETs until that many are waiting (at most ``gather_s``), then answer them
+      all at once, so concurrent clients race each other.
     """
 
     _handler_cls = _FileHandler
 
-    def __init__(self, directory: str | os.PathLike, *, truncate_after: int | None = None) -> None:
+    def __init__(self, directory: str | os.PathLike, *, truncate_after: int | None = None,
+                 announce_length: int | None = None, endless: bool = False, trickle_s: float | None = None,
+                 stall_after: int | None = None, gather: int | None = None, gather_s: float = 3.0) -> None:
         self.directory = Path(directory).resolve()
         if not self.directory.is_dir():
             raise NotADirectoryError(self.directory)
         self.truncate_after = truncate_after
+        self.announce_length = announce_length
+        self.endless = endless
+        self.trickle_s = trickle_s
+        self.stall_after = stall_after
+        self.gather = gather
+        self.gather_s = gather_s
+        self._gather_done = False
+        self._released = threading.Event()  # set by stop(): stalled and trickling responses end
+        self._gathered = threading.Condition()
+        self._waiting = 0
         super().__init__()
+
+    def stop(self) -> None:
+        self._released.set()
+        super().stop()
+
+    def _gather_wait(self) -> None:
+        """Hold the first ``gather`` GETs until all of them wait, then release them together; a GET that
+        waits ``gather_s`` in vain releases the rest, and later GETs are answered at once."""
+        with self._gathered:
+            self._waiting += 1
+            if self._waiting >= (self.gather or 0) or self._gather_done:
+                self._gather_done = True
+                self._gathered.notify_all()
+                return
+            self._gathered.wait_for(lambda: self._gather_done or self._waiting >= (self.gather or 0),
+                                    timeout=self.gather_s)
+            self._gather_done = True
+            self._gathered.notify_all()
 
     def url(self, relpath: str) -> str:
         """The URL of ``relpath`` (relative to the served directory)."""
@@ -590,6 +665,8 @@ class _HubHandler(_BaseHandler):
         try:
             # read the body first so the client never sees a reset while still sending
             body = self._read_body() if self.command in ("POST", "PUT", "DELETE") else b""
+            if self.hub.fail_status is not None:
+                raise _HttpError(self.hub.fail_status, "test hub server: failing on purpose")
             split = urlsplit(self.path)
             query = parse_qs(split.query)
             segments = split.path.split("/")[1:]  # still percent-encoded
@@ -876,12 +953,14 @@ class HubServer(_BaseServer):
     ``HubServer(root)`` on the same directory serves the same repos and commits; None keeps it in memory.
     Every commit's snapshot is kept: old shas still resolve, ``main`` points to the latest commit.
     Commit shas are 40-hex, content-addressed (repo, tree, parent, message) and so unique per branch history.
+    ``fail_status`` (also an attribute): answer every request with that status, e.g. 500 for a failing Hub.
     """
 
     _handler_cls = _HubHandler
 
-    def __init__(self, root: str | os.PathLike | None = None) -> None:
+    def __init__(self, root: str | os.PathLike | None = None, *, fail_status: int | None = None) -> None:
         self._store = _HubStore(Path(root) if root is not None else None)
+        self.fail_status = fail_status  # answer every request with this HTTP status (a failing server)
         super().__init__()
 
     # -- direct (no HTTP) helpers for tests

@@ -90,6 +90,7 @@ def test_malformed_card_names_the_field(tmp_path):
     (tmp_path / "rl2sl").mkdir()
     for field, breaker in [("source.kind", lambda m: m["source"].update(kind="ftp")),
                            ("source.files[0].sha256", lambda m: m["source"]["files"][0].update(sha256="abc")),
+                           ("source.files[0].bytes", lambda m: m["source"]["files"][0].update(bytes="1 MB")),
                            ("k", lambda m: m.update(k="four")),
                            ("task", lambda m: m.pop("task"))]:
         bad = card.copy()
@@ -133,7 +134,7 @@ def test_tampered_mirror_is_refused_with_both_hashes_and_a_clean_cache(reference
         pull("rl2sl/cartpole-3d-k4", mirror=mirror, progress=False)
     assert info.value.expected == expected and info.value.actual == sha256_file(target)
     assert expected in str(info.value) and info.value.actual in str(info.value)
-    leftovers = [p for p in isolated_cache.rglob("*") if p.is_file()]
+    leftovers = [p for p in isolated_cache.rglob("*") if p.is_file() and p.parts[len(isolated_cache.parts)] != "locks"]
     assert leftovers == []
     proc = _cli("pull", "rl2sl/cartpole-3d-k4", "--mirror", str(mirror), "--no-progress", check=False)
     assert proc.returncode == 2 and expected in proc.stderr and "Traceback" not in proc.stderr

@@ -85,7 +85,7 @@ def test_interrupted_download_leaves_nothing(served_reference, tmp_path, monkeyp
         monkeypatch.setenv("DISTILLHUB_INDEX", str(index))
         with pytest.raises(SourceUnavailableError, match="interrupted"):
             pull("rl2sl/cartpole-3d-k4", progress=False)
-    assert [p for p in isolated_cache.rglob("*") if p.is_file()] == []
+    assert [p for p in isolated_cache.rglob("*") if p.is_file() and p.parts[len(isolated_cache.parts)] != "locks"] == []
 
 
 def test_https_artifact_source(tmp_path, monkeypatch):

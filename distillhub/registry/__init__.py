@@ -6,7 +6,7 @@ import os
 from importlib import resources
 from pathlib import Path
 
-from distillhub.dataset import Dataset
+from distillhub.dataset import Dataset, file_problem
 from distillhub.errors import DatasetNotFoundError, did_you_mean
 from distillhub.registry.legacy import LEGACY_SUFFIXES, import_legacy
 
@@ -53,6 +53,8 @@ def load_dataset(name_or_path: str | os.PathLike, *, mirror: str | os.PathLike |
             f"{path} is neither a dataset folder nor a legacy .pt file; pass the folder holding dataset.safetensors",
             name=text,
         )
+    if path.exists() or path.is_symlink():  # a FIFO, a device, a broken link: say what it is, never open it
+        raise DatasetNotFoundError(f"{path} {file_problem(path)}: pass a dataset folder or a .pt file", name=text)
     bundled = bundled_path(text)
     if bundled is not None:
         return Dataset.load(bundled)

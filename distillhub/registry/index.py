@@ -80,6 +80,10 @@ def validate_source(src: Any, where: str) -> None:
         if not _SHA.match(str(f["sha256"])):
             raise InvalidDatasetError(f"{where}: field `source.files[{i}].sha256` is not a sha256 hex digest",
                                       field=f"source.files[{i}].sha256")
+        size = f.get("bytes")
+        if size is not None and (not isinstance(size, int) or isinstance(size, bool) or size < 0):
+            raise InvalidDatasetError(f"{where}: field `source.files[{i}].bytes` must be the file's size in bytes, "
+                                      f"got {size!r}", field=f"source.files[{i}].bytes")
 
 
 def read_index_card(path: Path, root: Path | None = None) -> IndexEntry:

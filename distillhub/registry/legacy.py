@@ -17,11 +17,18 @@ from typing import Any
 
 import torch
 
-from distillhub.dataset import Dataset, sha256_file
+from distillhub.card import parse_card
+from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset, file_problem, sha256_file
 from distillhub.envs.tasks import ATARI_ACTIONS, MUJOCO_V4, Task, atari_task, cartpole_task, mujoco_task, parse_task
-from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnsafeFileError
+from distillhub.errors import (
+    DatasetNotFoundError,
+    DistillhubError,
+    InvalidDatasetError,
+    OutputExistsError,
+    UnsafeFileError,
+)
 
-__all__ = ["safe_torch_load", "import_legacy", "known_upstream", "LEGACY_SUFFIXES"]
+__all__ = ["LEGACY_SUFFIXES", "import_legacy", "known_upstream", "safe_torch_load", "save_imported"]
 
 LEGACY_SUFFIXES = (".pt", ".pth", ".ckpt")
 
@@ -40,8 +47,11 @@ def known_upstream(sha256: str) -> dict[str, Any] | None:
 def safe_torch_load(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     """Load a flat ``dict[str, Tensor]`` saved by ``torch.save`` without executing any code."""
     path = Path(path)
-    if not path.is_file():
+    problem = file_problem(path)
+    if problem == "is missing":
         raise DatasetNotFoundError(f"no such file: {path}", name=str(path))
+    if problem is not None:
+        raise InvalidDatasetError(f"{path} {problem}: pass the .pt file itself", field="file")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
@@ -230,3 +240,49 @@ def import_legacy(
     if level:
         ds.card.meta["encoder"] = {"level": level, "architecture": "nature-cnn (alpha_a)", "frozen_at_evaluation": True}
     return ds
+
+
+def save_imported(ds: Dataset, out: str | os.PathLike, *, force: bool = False) -> Path:
+    """Write an imported dataset to ``out``, a new or empty folder, and never over files that are not ours.
+
+    With ``force``, a folder that already holds a distillhub dataset (its ``README.md`` parses as a
+    distillhub card) gets its ``dataset.safetensors`` and ``README.md`` replaced; any other file in
+    it is left alone. Anything else (a file, a folder of someone else's files) is refused.
+    """
+    out = Path(out)
+    problem = _import_target_problem(out, force)
+    if problem is not None:
+        raise OutputExistsError(problem, path=str(out))
+    return ds.save(out)
+
+
+def _import_target_problem(out: Path, force: bool) -> str | None:
+    if not (out.exists() or out.is_symlink()):
+        parent = next((p for p in out.parents if p.exists() or p.is_symlink()), None)
+        if parent is not None and not parent.is_dir():
+            return f"cannot create {out}: {parent} is not a folder"
+        return None
+    if not out.is_dir():
+        return f"{out} {file_problem(out) or 'is a file'}, not a folder: pass -o a new or empty folder"
+    held = sorted(p.name for p in out.iterdir())
+    if not held:
+        return None
+    listing = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
+    if not force:
+        return (f"{out} is not empty (it holds {listing}): pass -o a new or empty folder, or --force to replace "
+                "the distillhub dataset in it")
+    card = out / CARD_FILE
+    if file_problem(card) is not None:
+        return (f"--force replaces only a distillhub dataset, and {card} {file_problem(card)}: "
+                "pass -o a new or empty folder")
+    try:
+        parse_card(card.read_text(encoding="utf-8"), source=str(card))
+    except (DistillhubError, OSError, UnicodeDecodeError):
+        return (f"{card} is not a distillhub dataset card: refusing to overwrite it, even with --force; "
+                "pass -o a new or empty folder")
+    tensors = out / TENSORS_FILE
+    if tensors.exists() or tensors.is_symlink():
+        problem = file_problem(tensors)
+        if problem is not None:
+            return f"{tensors} {problem}: refusing to replace it, even with --force"
+    return None

@@ -8,8 +8,10 @@ the partial file and raises.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import shutil
+import time
 import urllib.error
 import urllib.parse
 import urllib.request
@@ -17,11 +19,15 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from distillhub.dataset import file_problem
 from distillhub.errors import ChecksumError, DatasetNotFoundError, DistillhubError, SourceUnavailableError
 
-__all__ = ["mirror_dir", "mirror_path", "fetch_url", "copy_verified", "hf_download", "offline", "parse_hf"]
+__all__ = ["copy_verified", "download_timeout", "fetch_url", "hf_download", "mirror_dir", "mirror_path", "offline",
+           "parse_hf", "size_limit"]
 
 CHUNK = 1 << 16
+SIZE_MARGIN = 1 << 16  # bytes accepted beyond a card's recorded size before a download is cut off
+DEFAULT_DOWNLOAD_TIMEOUT = 600.0  # seconds for one file, all told
 
 
 def offline() -> bool:
@@ -53,32 +59,72 @@ def _verify(path: Path, digest: str, expected: str | None, label: str) -> None:
         raise ChecksumError(label, expected, digest)
 
 
-def copy_verified(src: Path, dest: Path, sha256: str | None, *, label: str | None = None) -> Path:
+def size_limit(size: int | None) -> int | None:
+    """The most bytes accepted for a file whose card records ``size``: the size plus a small margin."""
+    return None if size is None else int(size) + SIZE_MARGIN
+
+
+def download_timeout() -> float:
+    """Seconds one file's download may take in all: ``DISTILLHUB_DOWNLOAD_TIMEOUT``, default 600."""
+    text = os.environ.get("DISTILLHUB_DOWNLOAD_TIMEOUT", "").strip()
+    if not text:
+        return DEFAULT_DOWNLOAD_TIMEOUT
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value > 0 or value == float("inf"):
+        raise DistillhubError(f"DISTILLHUB_DOWNLOAD_TIMEOUT must be a positive number of seconds, got {text!r}")
+    return value
+
+
+def copy_verified(src: Path, dest: Path, sha256: str | None, *, label: str | None = None,
+                  size: int | None = None) -> Path:
+    """Copy ``src`` to ``dest`` verifying ``sha256``; refuse a source that is not a regular file (a FIFO
+    would block, ``/dev/zero`` never ends) or that is larger than the recorded ``size`` allows."""
+    label = label or str(src)
+    problem = file_problem(src)
+    if problem is not None:
+        raise SourceUnavailableError(f"{label}: {src} {problem}")
+    limit = size_limit(size)
+    if limit is not None and src.stat().st_size > limit:
+        raise SourceUnavailableError(f"{label}: {src} holds {src.stat().st_size} bytes but the card records {size}; "
+                                     "nothing was cached")
     h = hashlib.sha256()
     with open(src, "rb") as fin, open(dest, "wb") as fout:
         for block in iter(lambda: fin.read(CHUNK), b""):
             h.update(block)
             fout.write(block)
-    _verify(dest, h.hexdigest(), sha256, label or str(src))
+    _verify(dest, h.hexdigest(), sha256, label)
     return dest
 
 
-def fetch_url(url: str, dest: Path, sha256: str | None, *, mirror: Path | None = None, progress: bool = True,
-              timeout: float = 30.0) -> Path:
-    """Download ``url`` (or take it from ``mirror``) into ``dest``, verifying ``sha256``."""
+def fetch_url(url: str, dest: Path, sha256: str | None, *, size: int | None = None, mirror: Path | None = None,
+              progress: bool = True, timeout: float = 30.0, deadline: float | None = None) -> Path:
+    """Download ``url`` (or take it from ``mirror``) into ``dest``, verifying ``sha256``.
+
+    ``size`` (the card's ``bytes``) caps what is accepted: a server announcing or sending more than
+    :func:`size_limit` is cut off at once rather than after gigabytes. ``timeout`` is the longest
+    silence tolerated, ``deadline`` (default :func:`download_timeout`) the whole transfer's budget, so a
+    server trickling a byte every few seconds cannot hold a pull for hours.
+    """
     if mirror is not None:
         local = mirror_path(url, mirror)
         if local is None:
             raise SourceUnavailableError(f"the mirror {mirror} holds no copy of {url}")
-        return copy_verified(local, dest, sha256, label=f"{local} (mirror of {url})")
+        return copy_verified(local, dest, sha256, label=f"{local} (mirror of {url})", size=size)
     if offline():
         raise SourceUnavailableError(f"offline (HF_HUB_OFFLINE/DISTILLHUB_OFFLINE is set) and {url} is not cached")
     scheme = urllib.parse.urlparse(url).scheme
     if scheme not in ("http", "https"):
         raise DistillhubError(f"unsupported URL scheme in {url}; use https://, hf:// or a local path")
+    budget = download_timeout() if deadline is None else deadline
+    end = time.monotonic() + budget
+    limit = size_limit(size)
     host = urllib.parse.urlparse(url).netloc
     try:
-        resp = urllib.request.urlopen(urllib.request.Request(url, headers={"User-Agent": "distillhub"}), timeout=timeout)
+        resp = urllib.request.urlopen(urllib.request.Request(url, headers={"User-Agent": "distillhub"}),
+                                      timeout=min(timeout, budget))
     except urllib.error.HTTPError as exc:
         if exc.code == 404:
             raise DatasetNotFoundError(f"{url} not found on the server (HTTP 404)", name=url) from None
@@ -86,31 +132,61 @@ def fetch_url(url: str, dest: Path, sha256: str | None, *, mirror: Path | None =
     except (urllib.error.URLError, OSError) as exc:
         reason = getattr(exc, "reason", exc)
         raise SourceUnavailableError(f"cannot reach {host}: {reason}; check the network, or use --mirror DIR") from None
-    total = int(resp.headers.get("Content-Length") or 0) or None
+    with resp:
+        total = int(resp.headers.get("Content-Length") or 0) or None
+        if limit is not None and total is not None and total > limit:
+            raise SourceUnavailableError(f"{url}: the server announces {total} bytes but the card records {size}; "
+                                         "refusing to download it, nothing was cached")
+        got, digest = _stream(resp, url, dest, total=total, limit=limit, size=size, end=end, budget=budget,
+                              timeout=timeout, progress=progress)
+    if total is not None and got != total:
+        dest.unlink(missing_ok=True)
+        raise SourceUnavailableError(f"download of {url} interrupted after {got} of {total} bytes; nothing was cached")
+    _verify(dest, digest, sha256, url)
+    return dest
+
+
+def _stream(resp, url: str, dest: Path, *, total: int | None, limit: int | None, size: int | None, end: float,
+            budget: float, timeout: float, progress: bool) -> tuple[int, str]:
+    """Copy the body to ``dest``; returns the byte count and sha256. Any failure removes ``dest``."""
+    sock = getattr(getattr(resp.fp, "raw", None), "_sock", None)  # to bound each wait by the time left
     h = hashlib.sha256()
     got = 0
+    of = f" of {total}" if total is not None else ""
     try:
-        with resp, open(dest, "wb") as fout, tqdm(total=total, unit="B", unit_scale=True, desc=Path(url).name,
-                                                  disable=not progress, leave=False) as bar:
+        with open(dest, "wb") as fout, tqdm(total=total, unit="B", unit_scale=True, desc=Path(url).name,
+                                            disable=not progress, leave=False) as bar:
             while True:
+                left = end - time.monotonic()
+                if left <= 0:
+                    raise SourceUnavailableError(
+                        f"download of {url} did not finish within {budget:g} s ({got}{of} bytes arrived; "
+                        "DISTILLHUB_DOWNLOAD_TIMEOUT sets the limit); nothing was cached")
+                if sock is not None:
+                    sock.settimeout(min(timeout, left))
                 try:
-                    block = resp.read(CHUNK)
+                    block = resp.read1(CHUNK)  # whatever has arrived: the count stays true if the next read fails
+                except TimeoutError:
+                    if end - time.monotonic() <= 0:
+                        continue  # the deadline, not the server's silence: say so above
+                    raise SourceUnavailableError(f"download of {url} stalled: nothing for {timeout:g} s after {got}{of} "
+                                                 "bytes; nothing was cached") from None
                 except (OSError, ValueError) as exc:  # connection reset, IncompleteRead
-                    raise SourceUnavailableError(f"download of {url} interrupted after {got} bytes ({exc.__class__.__name__})") from None
+                    raise SourceUnavailableError(f"download of {url} interrupted after {got}{of} bytes "
+                                                 f"({exc.__class__.__name__}); nothing was cached") from None
                 if not block:
                     break
+                got += len(block)
+                if limit is not None and got > limit:
+                    raise SourceUnavailableError(f"download of {url} stopped after {got} bytes: the card records "
+                                                 f"{size}, the server sends more; nothing was cached")
                 h.update(block)
                 fout.write(block)
-                got += len(block)
                 bar.update(len(block))
     except BaseException:
         dest.unlink(missing_ok=True)
         raise
-    if total is not None and got != total:
-        dest.unlink(missing_ok=True)
-        raise SourceUnavailableError(f"download of {url} interrupted after {got} of {total} bytes; nothing was cached")
-    _verify(dest, h.hexdigest(), sha256, url)
-    return dest
+    return got, h.hexdigest()
 
 
 def parse_hf(ref: str) -> tuple[str, str | None]:
@@ -129,11 +205,12 @@ def _hf_error(exc: Exception, repo: str, revision: str | None, filename: str) ->
         return DatasetNotFoundError(f"Hugging Face dataset repo {repo} not found (or not accessible)", name=repo)
     if isinstance(exc, hf_errors.RevisionNotFoundError):
         return DatasetNotFoundError(f"revision {revision} not found in hf://{repo}", name=f"{repo}@{revision}")
+    if isinstance(exc, hf_errors.LocalEntryNotFoundError):  # a subclass of EntryNotFoundError: test it first
+        return SourceUnavailableError(f"could not reach the Hugging Face Hub ({hf_endpoint() or 'huggingface.co'}) for "
+                                      f"hf://{repo}@{revision or 'main'}/{filename}: the server is down, unreachable or "
+                                      "failing, and the file is not cached")
     if isinstance(exc, hf_errors.EntryNotFoundError):
         return DatasetNotFoundError(f"hf://{repo}@{revision or 'main'} has no file {filename}", name=repo)
-    if isinstance(exc, hf_errors.LocalEntryNotFoundError):
-        return SourceUnavailableError(f"cannot reach the Hugging Face Hub for hf://{repo} and {filename} is not cached "
-                                      "(offline, or the server is down)")
     if isinstance(exc, hf_errors.HfHubHTTPError):
         return SourceUnavailableError(f"the Hugging Face Hub refused hf://{repo}: {str(exc).splitlines()[0][:200]}")
     return SourceUnavailableError(f"cannot reach the Hugging Face Hub for hf://{repo}: {exc.__class__.__name__}")
@@ -153,11 +230,16 @@ def hf_download(repo: str, filename: str, dest: Path, sha256: str | None, *, rev
     if offline():
         raise SourceUnavailableError(f"offline (HF_HUB_OFFLINE is set) and hf://{repo}@{revision or 'main'} is not cached")
     cache = dest.parent / ".hf-cache"
+    hf_logger = logging.getLogger("huggingface_hub")  # its "Retrying in 8s" lines would break the one-line error
+    level = hf_logger.level
+    hf_logger.setLevel(logging.ERROR)
     try:
         local = hf_hub_download(repo_id=repo, filename=filename, repo_type="dataset", revision=revision,
                                 cache_dir=str(cache), endpoint=hf_endpoint())
     except Exception as exc:  # noqa: BLE001 - every client failure becomes one clear line
         raise _hf_error(exc, repo, revision, filename) from None
+    finally:
+        hf_logger.setLevel(level)
     commit = Path(local).parent.name if Path(local).parent.parent.name == "snapshots" else None
     copy_verified(Path(local), dest, sha256, label=f"hf://{repo}@{revision or 'main'}/{filename}")
     shutil.rmtree(cache, ignore_errors=True)
