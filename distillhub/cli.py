@@ -402,8 +402,8 @@ def cmd_show(args: argparse.Namespace) -> int:
 
         if not args.plot:
             raise InvalidSpecError("-o/--output names the --plot picture: add --plot")
-        path, (w, h) = write_dataset_plot(args.name, args.output)
-        print(f"wrote {path} ({w} x {h} px)")
+        path, (w, h), ds = write_dataset_plot(args.name, args.output)
+        print(f"wrote {path} ({w} x {h} px): {ds.name}, sha256 {ds.card.meta.get('sha256', '')[:16]}…")
         return 0
     info = show(args.name)
     if args.json:

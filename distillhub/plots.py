@@ -137,9 +137,10 @@ def dataset_figure(ds: Dataset, *, max_instances: int | None = None) -> Figure:
 
 
 def write_dataset_plot(ref: str | os.PathLike, output: str | os.PathLike | None = None, *,
-                       max_instances: int | None = None) -> tuple[Path, tuple[int, int]]:
+                       max_instances: int | None = None) -> tuple[Path, tuple[int, int], Dataset]:
     """Load ``ref`` (a name, pulled on first use, or a dataset folder), draw it with
-    :func:`dataset_figure` and write ``output`` (default ``./NAME.png``); returns the path and pixel size."""
+    :func:`dataset_figure` and write ``output`` (default ``./NAME.png``); returns the path, its pixel
+    size and the dataset drawn."""
     from distillhub.registry import load_dataset
 
     if output is not None:
@@ -147,7 +148,7 @@ def write_dataset_plot(ref: str | os.PathLike, output: str | os.PathLike | None 
     ds = load_dataset(ref)
     fig = dataset_figure(ds, max_instances=max_instances)
     path = save_figure(fig, output if output is not None else f"{ds.name.replace('/', '-')}.png")
-    return path, figure_pixels(fig)
+    return path, figure_pixels(fig), ds
 
 
 def _softmax(y: np.ndarray) -> np.ndarray:
