@@ -30,6 +30,9 @@ SPECS = [
     LearnerSpec(gain=1.0),
     LearnerSpec(gain=0.5, out_gain=0.25),
     LearnerSpec(L=2, h=1, act="relu", init="xavier", out_gain=1.0),
+    LearnerSpec(L=3, h=17, act="elu", init="kaiming"),
+    LearnerSpec(L=1, h=300, act="leaky_relu", init="default", out_gain=1.0),
+    LearnerSpec(L=4, h=8, act="linear", init="default", gain=0.5),
 ]
 
 
@@ -78,7 +81,8 @@ def test_spec_parse_defaults_and_whitespace():
         "mlp(gain=abc)",
         "mlp(q=1)",
         "mlp(act=sigmoid)",
-        "mlp(init=kaiming)",
+        "mlp(init=lecun)",
+        "mlp(act=Identity)",
         "cnn(L=2)",
     ],
 )
@@ -97,6 +101,81 @@ def test_malformed_spec_dict_raises(d):
 def test_non_finite_gain_rejected(text):
     with pytest.raises(InvalidSpecError):
         LearnerSpec.parse(text)
+
+
+def test_existing_spec_strings_keep_their_meaning():
+    """The grammar grew (elu, leaky_relu, identity; kaiming, default): old strings parse as before."""
+    assert str(LearnerSpec()) == "mlp(L=2,h=64,act=tanh,init=orthogonal)"
+    assert LearnerSpec().layer_gains() == [math.sqrt(2), math.sqrt(2), 0.01]
+    assert LearnerSpec(init="xavier", gain=1.0).layer_gains() == [1.0, 1.0, 1.0]
+    g1, g2 = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+    a = MLPStack.init([LearnerSpec(init="xavier")], IN, OUT, g1)
+    w = torch.empty(64, IN)
+    torch.nn.init.xavier_normal_(w, gain=math.sqrt(2), generator=g2)
+    assert torch.equal(a.params[0][0], w.T)  # the same draws from the generator as before
+    assert all(torch.all(a.params[j] == 0) for j in (1, 3, 5))
+
+
+def test_identity_is_another_name_for_linear():
+    spec = LearnerSpec.parse("mlp(L=3,h=32,act=identity)")
+    assert spec == LearnerSpec(L=3, h=32, act="linear") == LearnerSpec(L=3, h=32, act="identity")
+    assert str(spec) == "mlp(L=3,h=32,act=linear,init=orthogonal)"  # one architecture, one id
+
+
+@pytest.mark.parametrize("act, fn", [
+    ("elu", torch.nn.ELU()), ("leaky_relu", torch.nn.LeakyReLU(0.01)), ("relu", torch.nn.ReLU()), ("linear", None),
+])
+def test_new_activations_match_torch_modules(act, fn):
+    spec = LearnerSpec(L=2, h=16, act=act)
+    stack = MLPStack.init([spec], IN, OUT, torch.Generator().manual_seed(0))
+    ws = _torch_layout(stack)
+    layers = []
+    for i, w in enumerate(ws):
+        lin = torch.nn.Linear(w.shape[1], w.shape[0])
+        with torch.no_grad():
+            lin.weight.copy_(w)
+            lin.bias.zero_()
+        layers += [lin] + ([fn] if fn is not None and i < len(ws) - 1 else [])
+    net = torch.nn.Sequential(*layers)
+    _, _, obs = _data(4)
+    torch.testing.assert_close(stack.forward(obs)[0], net(obs), rtol=0, atol=1e-6)
+    with torch.no_grad():  # the in-place inference path computes the same
+        torch.testing.assert_close(stack.forward(obs[None])[0], net(obs), rtol=0, atol=1e-6)
+
+
+def test_default_init_is_torch_nn_linear():
+    """``init=default`` with gain 1 everywhere is exactly nn.Linear's own initialisation, biases included."""
+    spec = LearnerSpec(L=2, h=24, init="default", out_gain=1.0)
+    stack = MLPStack.init([spec], IN, OUT, torch.Generator().manual_seed(11))
+    torch.manual_seed(11)
+    lins = [torch.nn.Linear(IN, 24), torch.nn.Linear(24, 24), torch.nn.Linear(24, OUT)]
+    for j, lin in enumerate(lins):
+        assert torch.equal(stack.params[2 * j][0], lin.weight.detach().T)
+        assert torch.equal(stack.params[2 * j + 1][0], lin.bias.detach())
+    scaled = MLPStack.init([LearnerSpec(L=2, h=24, init="default")], IN, OUT, torch.Generator().manual_seed(11))
+    assert torch.equal(scaled.params[0], stack.params[0])  # hidden layers at torch's own scale
+    torch.testing.assert_close(scaled.params[4], 0.01 * stack.params[4])  # output times out_gain (0.01)
+    torch.testing.assert_close(scaled.params[5], 0.01 * stack.params[5])
+
+
+def test_kaiming_init_scale():
+    stack = MLPStack.init([LearnerSpec(L=2, h=256, init="kaiming")], 64, 32, torch.Generator().manual_seed(0))
+    ws = _torch_layout(stack)
+    assert ws[0].std().item() == pytest.approx(math.sqrt(2 / 64), rel=0.03)
+    assert ws[1].std().item() == pytest.approx(math.sqrt(2 / 256), rel=0.03)
+    assert ws[2].std().item() == pytest.approx(0.01 / math.sqrt(256), rel=0.05)
+
+
+def test_default_init_padding_is_exact():
+    """Nonzero biases (init=default) still leave padded units at zero in a mixed-width stack."""
+    specs = [LearnerSpec(L=2, h=32, init="default", act="elu"), LearnerSpec(L=2, h=12, init="default", act="elu")]
+    x, y, obs = _data(5)
+    batch = LearnerBatch.init(specs, IN, OUT, torch.Generator().manual_seed(1))
+    g = torch.Generator().manual_seed(1)
+    singles = [MLPStack.init([s], IN, OUT, g) for s in specs]
+    out = batch.unsort(batch.trained(x, y, 0.5).forward(obs))
+    for i, single in enumerate(singles):
+        torch.testing.assert_close(out[i], single.trained(x, y, 0.5).forward(obs)[0], rtol=0, atol=1e-5)
 
 
 def test_invalid_spec_error_is_a_value_error():

@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 
 from distillhub.learners.spec import LearnerSpec
-from distillhub.learners.stack import init_layer
+from distillhub.learners.stack import init_bias, init_layer
 
 __all__ = ["CNNBatch", "encoder_forward", "cnn_learner_forward", "N_LAYERS", "encoder_keys"]
 
@@ -150,15 +150,16 @@ class CNNBatch:
              encoder: dict[str, torch.Tensor] | None = None, device="cpu") -> CNNBatch:
         layers = _shapes(n_actions)[level:]
         weights: list[list[torch.Tensor]] = [[] for _ in layers]
+        biases: list[list[torch.Tensor]] = [[] for _ in layers]
         for spec in specs:
-            gains = [spec.gain if spec.gain is not None else math.sqrt(2.0)] * (len(layers) - 1) + [
-                spec.gain if spec.gain is not None else spec.out_gain]
+            gains = [spec.hidden_gain] * (len(layers) - 1) + [spec.output_gain]
             for i, ((kind, shape), gain) in enumerate(zip(layers, gains)):
                 w = init_layer(shape[0], math.prod(shape[1:]), spec, gain, generator).reshape(shape)
                 weights[i].append(w if kind == "conv" else w.T)
+                biases[i].append(init_bias(shape[0], math.prod(shape[1:]), spec, gain, generator))
         params: list[torch.Tensor] = []
-        for (kind, shape), ws in zip(layers, weights):
-            params += [torch.stack(ws).to(device), torch.zeros(len(specs), shape[0], device=device)]
+        for ws, bs in zip(weights, biases):
+            params += [torch.stack(ws).to(device), torch.stack(bs).to(device)]
         enc = {k: v.to(device) for k, v in (encoder or {}).items()}
         return cls(list(specs), tuple(params), level, enc)
 

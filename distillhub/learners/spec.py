@@ -13,12 +13,16 @@ from typing import Any
 
 from distillhub.errors import InvalidSpecError
 
-__all__ = ["LearnerSpec", "ACTIVATIONS", "INITS", "HIDDEN_GAIN", "OUTPUT_GAIN"]
+__all__ = ["LearnerSpec", "ACTIVATIONS", "ACTIVATION_ALIASES", "INITS", "HIDDEN_GAIN", "OUTPUT_GAIN",
+           "LEAKY_RELU_SLOPE"]
 
-ACTIVATIONS = ("tanh", "relu", "linear")
-INITS = ("orthogonal", "xavier")
+# ``linear`` is no activation at all (the identity); ``leaky_relu`` has torch's default slope
+ACTIVATIONS = ("tanh", "relu", "linear", "elu", "leaky_relu")
+ACTIVATION_ALIASES = {"identity": "linear"}  # accepted when parsing; a spec always names the canonical one
+INITS = ("orthogonal", "xavier", "kaiming", "default")
 HIDDEN_GAIN = math.sqrt(2.0)
 OUTPUT_GAIN = 0.01
+LEAKY_RELU_SLOPE = 0.01
 
 _SPEC_RE = re.compile(r"^\s*(\w+)\s*\((.*)\)\s*$")
 
@@ -27,9 +31,16 @@ _SPEC_RE = re.compile(r"^\s*(\w+)\s*\((.*)\)\s*$")
 class LearnerSpec:
     """One MLP learner: ``L`` hidden layers of width ``h``, activation ``act`` between them.
 
-    ``init`` is ``orthogonal`` or ``xavier`` (normal) with gain sqrt(2) on hidden layers and
-    ``out_gain`` (0.01) on the output layer, biases zero; ``gain`` overrides every layer's gain,
-    the output layer's included. ``L = 0`` is a single linear layer.
+    ``act`` is ``tanh``, ``relu``, ``elu``, ``leaky_relu`` (slope 0.01) or ``linear`` (no activation;
+    ``identity`` is accepted as another name for it and stored as ``linear``, so one architecture has one
+    spec string). ``init`` is ``orthogonal``, ``xavier`` (normal, std = gain * sqrt(2 / (fan_in + fan_out)))
+    or ``kaiming`` (normal, std = gain / sqrt(fan_in); at gain sqrt(2) this is ``kaiming_normal_`` for
+    ReLU), with gain sqrt(2) on hidden layers and ``out_gain`` (0.01) on the output layer, biases zero.
+    ``default`` is what a fresh ``torch.nn.Linear`` gets (weights and biases uniform in
+    +-1/sqrt(fan_in)), multiplied by the layer's gain: 1 on hidden layers and ``out_gain`` on the output,
+    so ``mlp(init=default,out_gain=1.0)`` is exactly a stack of ``nn.Linear`` layers (scaling the output
+    layer down is the point of ``out_gain`` for every init). ``gain`` overrides every layer's gain, the
+    output layer's included. ``L = 0`` is a single linear layer.
     """
 
     L: int = 2
@@ -41,6 +52,8 @@ class LearnerSpec:
     family: str = "mlp"
 
     def __post_init__(self) -> None:
+        if isinstance(self.act, str) and self.act in ACTIVATION_ALIASES:
+            object.__setattr__(self, "act", ACTIVATION_ALIASES[self.act])
         if self.family != "mlp":
             raise InvalidSpecError(f"unknown learner family `{self.family}`; known: mlp")
         if not isinstance(self.L, int) or isinstance(self.L, bool) or self.L < 0:
@@ -48,7 +61,7 @@ class LearnerSpec:
         if not isinstance(self.h, int) or isinstance(self.h, bool) or self.h < 1:
             raise InvalidSpecError(f"learner width h must be an integer >= 1, got {self.h!r}")
         if self.act not in ACTIVATIONS:
-            raise InvalidSpecError(f"unknown activation `{self.act}`; known: {', '.join(ACTIVATIONS)}")
+            raise InvalidSpecError(f"unknown activation `{self.act}`; known: {', '.join(ACTIVATIONS + tuple(ACTIVATION_ALIASES))}")
         if self.init not in INITS:
             raise InvalidSpecError(f"unknown initialisation `{self.init}`; known: {', '.join(INITS)}")
         for key in ("gain", "out_gain"):
@@ -56,11 +69,26 @@ class LearnerSpec:
             if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidSpecError(f"learner {key} must be a finite positive number, got {value!r}")
 
+    @property
+    def hidden_gain(self) -> float:
+        """The init gain of a hidden layer: ``gain``, else sqrt(2) (1 with ``init=default``: torch's own scale)."""
+        if self.gain is not None:
+            return float(self.gain)
+        return 1.0 if self.init == "default" else HIDDEN_GAIN
+
+    @property
+    def output_gain(self) -> float:
+        """The init gain of the output layer: ``gain``, else ``out_gain``."""
+        return float(self.gain) if self.gain is not None else float(self.out_gain)
+
     def layer_gains(self) -> list[float]:
         """The init gain of each of the ``L + 1`` layers."""
-        if self.gain is not None:
-            return [float(self.gain)] * (self.L + 1)
-        return [HIDDEN_GAIN] * self.L + [float(self.out_gain)]
+        return [self.hidden_gain] * self.L + [self.output_gain]
+
+    def flops(self, in_dim: int, out_dim: int) -> int:
+        """Multiply-adds times two of one forward pass of one input (biases and activations not counted)."""
+        w = self.widths(in_dim, out_dim)
+        return sum(2 * a * b for a, b in zip(w[:-1], w[1:]))
 
     def widths(self, in_dim: int, out_dim: int) -> list[int]:
         return [in_dim] + [self.h] * self.L + [out_dim]

@@ -2,8 +2,8 @@
 
 Learners are grouped by (depth, activation); within a group, weights are stacked into one tensor
 per layer, ``[n, in, out]``, zero-padded to the group's widest learner. Padding is exact: a padded
-unit has zero weights in and out and a zero bias, so its activation (tanh, relu or identity of 0)
-is 0, its gradients are 0, and one SGD step leaves it at 0. A learner in a stack therefore
+unit has zero weights in and out and a zero bias, so its activation (every activation here maps 0
+to 0) is 0, its gradients are 0, and one SGD step leaves it at 0. A learner in a stack therefore
 computes what the same learner built alone computes, up to float summation order.
 """
 
@@ -13,15 +13,26 @@ from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import math
+
 import torch
+import torch.nn.functional as F
 
-from distillhub.learners.spec import LearnerSpec
+from distillhub.learners.spec import LEAKY_RELU_SLOPE, LearnerSpec
 
-__all__ = ["MLPStack", "LearnerBatch", "mlp_forward", "sgd_step", "init_layer"]
+__all__ = ["MLPStack", "LearnerBatch", "mlp_forward", "sgd_step", "init_layer", "init_bias", "activation"]
 
 Params = tuple[torch.Tensor, ...]
 
-_ACT = {"tanh": torch.tanh, "relu": torch.relu, "linear": None}
+_ACT = {"tanh": torch.tanh, "relu": torch.relu, "linear": None, "elu": F.elu,
+        "leaky_relu": lambda h: F.leaky_relu(h, LEAKY_RELU_SLOPE)}
+_ACT_INPLACE = {"tanh": torch.tanh_, "relu": torch.relu_, "elu": F.elu_,
+                "leaky_relu": lambda h: F.leaky_relu_(h, LEAKY_RELU_SLOPE)}
+
+
+def activation(act: str):
+    """The function of a spec's ``act`` (None for ``linear``)."""
+    return _ACT[act]
 
 
 def mlp_forward(params: Params, x: torch.Tensor, act: str) -> torch.Tensor:
@@ -38,7 +49,7 @@ def mlp_forward(params: Params, x: torch.Tensor, act: str) -> torch.Tensor:
         if fast:  # inference: fused bias-add and in-place activation
             h = torch.baddbmm(params[i + 1].unsqueeze(1), h, params[i])
             if i // 2 < last and fn is not None:
-                h = h.tanh_() if act == "tanh" else h.relu_()
+                h = _ACT_INPLACE[act](h)
         else:
             h = torch.matmul(h, params[i]) + params[i + 1].unsqueeze(-2)
             if i // 2 < last and fn is not None:
@@ -70,9 +81,27 @@ def init_layer(out_dim: int, in_dim: int, spec: LearnerSpec, gain: float, genera
     w = torch.empty(out_dim, in_dim)
     if spec.init == "orthogonal":
         torch.nn.init.orthogonal_(w, gain=gain, generator=generator)
-    else:
+    elif spec.init == "xavier":
         torch.nn.init.xavier_normal_(w, gain=gain, generator=generator)
+    elif spec.init == "kaiming":
+        torch.nn.init.normal_(w, 0.0, gain / math.sqrt(in_dim), generator=generator)
+    else:  # default: exactly nn.Linear.reset_parameters' weight, times the gain
+        torch.nn.init.kaiming_uniform_(w, a=math.sqrt(5), generator=generator)
+        if gain != 1.0:
+            w.mul_(gain)
     return w
+
+
+def init_bias(out_dim: int, in_dim: int, spec: LearnerSpec, gain: float, generator: torch.Generator) -> torch.Tensor:
+    """A ``[out]`` bias: zero, except with ``init=default`` (nn.Linear's uniform in +-1/sqrt(fan_in),
+    times the gain). Drawn right after the layer's weight, as ``nn.Linear`` draws it."""
+    b = torch.zeros(out_dim)
+    if spec.init == "default":
+        bound = 1.0 / math.sqrt(in_dim) if in_dim > 0 else 0.0
+        torch.nn.init.uniform_(b, -bound, bound, generator=generator)
+        if gain != 1.0:
+            b.mul_(gain)
+    return b
 
 
 @dataclass
@@ -109,6 +138,7 @@ class MLPStack:
             for j, gain in enumerate(spec.layer_gains()):
                 w = init_layer(real[j + 1], real[j], spec, gain, generator)
                 weights[j][i, : real[j], : real[j + 1]] = w.T
+                biases[j][i, : real[j + 1]] = init_bias(real[j + 1], real[j], spec, gain, generator)
         params: list[torch.Tensor] = []
         for w, b in zip(weights, biases):
             params += [w.to(device), b.to(device)]
