@@ -2,7 +2,8 @@
 
 import torch
 
-from distillhub.distill.common import ppo_policy_loss
+from distillhub.distill.common import clipped_surrogate
+from distillhub.distill.policies import categorical
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward, sgd_step
 
@@ -10,7 +11,8 @@ from distillhub.learners.stack import MLPStack, mlp_forward, sgd_step
 def _outer_loss(theta0, x, y, lr, obs, actions, old_logp, adv, act):
     theta = sgd_step(theta0, x, y, lr, act)
     logits = mlp_forward(theta, obs.unsqueeze(0), act).squeeze(0)
-    loss, _ = ppo_policy_loss(logits, actions, old_logp, adv, clip=0.2, ent_coef=0.01)
+    logp, entropy = categorical.log_prob_entropy(logits, actions)
+    loss, _ = clipped_surrogate(logp, old_logp, adv, entropy, clip=0.2, ent_coef=0.01)
     return loss
 
 

@@ -12,7 +12,7 @@ from torch import nn
 
 from distillhub.evaluate.rollout import sample_actions
 
-__all__ = ["autocast", "make_critic", "Rollout", "collect_rollout", "gae", "ppo_policy_loss", "clipped_surrogate", "EpisodeTracker"]
+__all__ = ["EpisodeTracker", "Rollout", "autocast", "clipped_surrogate", "collect_rollout", "gae", "mlp_critic"]
 
 
 PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
@@ -33,7 +33,7 @@ def autocast(precision: str, device: str | torch.device = "cpu"):
     return torch.autocast(torch.device(device).type, dtype=dtype)
 
 
-def make_critic(obs_dim: int, generator: torch.Generator, *, h: int = 64, L: int = 2) -> nn.Sequential:
+def mlp_critic(obs_dim: int, generator: torch.Generator, *, h: int = 64, L: int = 2) -> nn.Sequential:
     """The alpha_c-shaped value network: tanh MLP, orthogonal init, output gain 1.0."""
     widths = [obs_dim] + [h] * L + [1]
     layers: list[nn.Module] = []
@@ -163,17 +163,6 @@ def gae(rewards, values, dones, bootstrap, next_value, *, gamma: float, gae_lamb
         last = delta + gamma * gae_lambda * nonterminal * last
         adv[t] = last
     return adv, adv + values
-
-
-def ppo_policy_loss(logits: torch.Tensor, actions, old_logp, advantages, *, clip: float, ent_coef: float):
-    """PPO's clipped surrogate with a probability ratio from log-softmax, minus an entropy bonus.
-
-    Returns ``(loss, stats)``; advantages are normalised within the minibatch.
-    """
-    logp_all = torch.log_softmax(logits, -1)
-    logp = logp_all.gather(-1, actions[:, None]).squeeze(-1)
-    entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
-    return clipped_surrogate(logp, old_logp, advantages, entropy, clip=clip, ent_coef=ent_coef)
 
 
 def clipped_surrogate(logp, old_logp, advantages, entropy, *, clip: float, ent_coef: float):

@@ -268,7 +268,7 @@ class EncoderCritic(nn.Module):
 
 def make_critic(task: Task, g: torch.Generator) -> nn.Module:
     """The critic: the alpha_c / alpha_a shape with one output of gain 1.0."""
-    from distillhub.distill.common import make_critic as mlp_critic
+    from distillhub.distill.common import mlp_critic
 
     if task.family == "atari":
         return NatureCNN(1, g)

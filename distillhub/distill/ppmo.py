@@ -32,7 +32,7 @@ from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import evaluate
 from distillhub.learners.distributions import get_distribution
 
-__all__ = ["PPMORun", "distill_cartpole", "task_of", "SELECTION_SEED", "FINAL_SEED"]
+__all__ = ["FINAL_SEED", "SELECTION_SEED", "PPMORun", "task_of"]
 
 SELECTION_SEED = 1234  # periodic evaluations (model selection)
 FINAL_SEED = 0  # the card's reported evaluation, on fresh learners and episodes
@@ -331,6 +331,7 @@ class PPMORun:
         return score
 
     def run(self, *, resume: bool = False, progress: bool = True) -> Dataset:
+        threads = torch.get_num_threads()  # start() sets the run's own; a notebook gets its setting back
         start(self, resume=resume)
         try:
             drive(self, total=self.s.meta_epochs, desc=f"PPMO {self.name}", counter="meta_epoch", step=self.meta_epoch,
@@ -340,6 +341,7 @@ class PPMORun:
             return self.finish()
         finally:
             self.env.close()
+            torch.set_num_threads(threads)
 
     def finish(self) -> Dataset:
         """Evaluate the last dataset too, pick the best, score it and save the artifact."""
@@ -392,8 +394,3 @@ def kshot_seconds(ds: Dataset, distribution: str, n: int = 16, repeats: int = 3)
         ds.train(batch)
         best = min(best, time.perf_counter() - t0)
     return round(best / n, 5)
-
-
-def distill_cartpole(settings: PPMOSettings, out_dir: str | Path, *, resume: bool = False, progress: bool = True) -> Dataset:
-    """Run (or resume) PPMO on N-D cart-pole and return the saved dataset."""
-    return PPMORun(settings, out_dir).run(resume=resume, progress=progress)

@@ -15,7 +15,7 @@ import torch
 
 from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout
 from distillhub.distill.policies import learner_family, make_critic
-from distillhub.distill.ppmo import check_resume_settings, task_of
+from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
 from distillhub.distill.settings import PPOSettings
 from distillhub.envs.training import make_train_env
@@ -149,15 +149,17 @@ class PPORun:
         return self.out / "checkpoint.pt"
 
     def run(self, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
+        threads = torch.get_num_threads()  # start() sets the run's own; a notebook gets its setting back
         start(self, resume=resume)
         try:
             drive(self, total=self.s.epochs, desc=self.label, counter="epoch", step=self.epoch_step,
-                  evaluate=lambda: self.evaluate(self.s.eval_learners, self.s.eval_episodes, 1234)["mean"],
+                  evaluate=lambda: self.evaluate(self.s.eval_learners, self.s.eval_episodes, SELECTION_SEED)["mean"],
                   postfix=lambda row: {"ret": f"{row['train_return']:.0f}"}, progress=progress)
             plot_curves(self.out / "curves.png", self.history, x="epoch", title=self.label)
-            res = self.evaluate(self.s.final_learners, self.s.final_episodes, 0)
+            res = self.evaluate(self.s.final_learners, self.s.final_episodes, FINAL_SEED)
             write_run_summary(self, algorithm="ppo", result={"distribution": "ppo", **res},
                               datapoints=self.epoch * self.s.n_envs * self.s.n_steps)
             return res
         finally:
             self.env.close()
+            torch.set_num_threads(threads)
