@@ -8,9 +8,8 @@ frozen normaliser and the sentence the result's note carries:
 - :class:`DatasetStats` (``dataset``): the ``obs_mean``/``obs_var`` the dataset ships.
 - :class:`Warmup` (``warmup``): the trained learners play one episode each (capped) through a running
   normaliser that starts at mean 0, variance 1; its statistics are then frozen. Cheap, but the
-  learners act on badly normalised observations while it runs, so the states it averages over are
-  not the ones they visit once normalised well (on the authors' Hopper and Walker2d this leaves them
-  far below the paper).
+  learners act on badly normalised observations while it runs (on the authors' Hopper a warm-up
+  episode lasts about 24 steps), so it averages over states they rarely visit once normalised.
 - :class:`FixedPoint` (``fixed-point``): the statistics the learners' own visits converge to. From the
   warm-up's statistics, repeat: freeze the current statistics, let the trained learners play a fixed
   number of steps in auto-resetting environments (as the authors' training rollouts ran, resets
@@ -20,6 +19,13 @@ frozen normaliser and the sentence the result's note carries:
   learners visited during distillation, not on a random or badly normalised policy's; at a fixed point
   the learners' visits reproduce the statistics they act under. Only the learners being scored
   interact with the environment, within the cell's protocol (the same learners, the cell's seed).
+
+Measured on the authors' eight sets (``eval/mujoco_fixed_point.yaml``, 20 learners x 5 episodes): the
+fixed point raises Ant, HumanoidStandup and InvertedDoublePendulum, lowers Hopper, Humanoid and Walker2d,
+and leaves HalfCheetah and Reacher where the warm-up puts them; neither estimate reaches the paper's
+numbers (Ant is the one environment within its mean ± 2 std), so the statistics alone do not explain
+the gap. On Hopper the iteration does reach a fixed point (residual 0.025) at a third of the warm-up's
+score.
 
 Each fixed-point iteration draws from its own generator, derived from the cell seed with
 ``numpy.random.SeedSequence`` (as the evaluator derives its seeds); the warm-up and the scored episodes
@@ -222,7 +228,7 @@ class FixedPointTrace:
         return (f"observation normalisation: fixed point of the learners' visited-state mean/var "
                 f"({'pooled' if s.pooled else 'replaced'} each iteration, from a {s.warmup_steps}-step warm-up; "
                 f"{verdict} iteration(s) of {n_policies} learners x {s.steps} steps, final relative change "
-                f"{self.changes[-1]:.2g} (tol {s.tol:g}), residual {self.residuals[-1]:.2g}), then frozen")
+                f"{self.changes[-1]:.3g} (tol {s.tol:g}), residual {self.residuals[-1]:.2g}), then frozen")
 
 
 def pool(a: RunningNorm, b: RunningNorm) -> RunningNorm:
