@@ -1,52 +1,84 @@
-# Table 4 of the paper: MuJoCo environments x {Random, RL, Full distillation}.
-# Random: the uniform random agent. RL: distillhub's PPO baseline (`distillhub rl mujoco`), where a run
-# exists on this CPU (its run summary is read, not re-run). Full distillation: distillhub's own PPMO
-# dataset (frozen observation statistics shipped in the artifact) and the authors' published k=64
-# datasets (no statistics shipped: a 1000-step warm-up with a running normaliser, then frozen).
+# Table 4 of the paper: MuJoCo environments x {Random, RL, Full distillation}, the paper's numbers
+# (SPEC section 5) beside this project's. Random: the uniform random agent. RL: distillhub's PPO
+# baseline (`distillhub rl mujoco`), where a run exists on this CPU (its run summary is read, not
+# re-run). Full distillation: distillhub's own PPMO datasets (frozen observation statistics shipped in
+# the artifact) and the authors' published k=64 datasets (no statistics shipped: estimated, see
+# the notes and eval/mujoco_fixed_point.yaml).
+# A new result of ours is one entry in its row's cells, e.g. for a Hopper dataset and PPO run:
+#   Full distillation (distillhub): {dataset: distillhub/hopper-k64}
+#   RL (PPO): {run: distillation/ppo-hopper-v4}
 kind: comparison
-title: "Table 4: MuJoCo -v4, mean ± std across learners (Random, RL = PPO on this CPU, Full distillation = PPMO datasets, lambda learners)"
+title: "Table 4: MuJoCo -v4, mean ± std (Random, RL = PPO, Full distillation = PPMO datasets, lambda learners): the paper's numbers beside this project's"
 mirror: ../../shared/reference/rl-to-sl-2025
-columns: [Random, RL (PPO), Full distillation (distillhub), Full distillation (authors')]
+columns: [Random, Random (paper), RL (PPO), RL (PPO) (paper), Full distillation (distillhub), Full distillation (authors'), Full distillation (paper)]
+within:
+  - {column: Random, paper: Random (paper), label: "Random within paper ± 2 std"}
+  - {column: Full distillation (distillhub), paper: Full distillation (paper), label: "distillhub within paper ± 2 std"}
+  - {column: Full distillation (authors'), paper: Full distillation (paper), label: "authors' within paper ± 2 std"}
 n_learners: 20
 n_episodes: 5
 seed: 0
 notes:
-  - "20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners."
-  - "RL (PPO) and distillhub's distillation exist only for Reacher-v4: each is one run on this 2-core CPU (budgets in eval/distillation/reacher-k64/ and ppo-reacher-v4/run.json); the other environments were not trained here."
-  - "The authors' datasets ship no observation statistics, so their cells estimate them by a 1000-step warm-up (SPEC section 2); distillhub's dataset uses its own frozen statistics."
-  - "The paper's own Random / RL / distilled numbers are not in this project's sources, so they are not shown beside ours."
+  - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), quoted from SPEC section 5, one decimal here (exact in the CSV/JSON)."
+  - "RL (PPO) and distillhub's distillation exist only for Reacher-v4 so far: each is one run on this 2-core CPU (budgets in eval/distillation/reacher-k64/ and ppo-reacher-v4/run.json); '—' where none has been trained here yet."
+  - "The authors' datasets ship no observation statistics: their cells estimate them by a 1000-step warm-up with a running normaliser, then frozen (SPEC section 2). The learners' own fixed point (--obs-norm fixed-point) is compared with it in eval/results/mujoco_fixed_point.md: better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d, so the warm-up stays here; neither reaches the paper on more than one environment."
+  - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std for that column."
 rows:
   - label: Ant-v4
     cells:
       Random: {random: ant}
+      Random (paper): {paper: {mean: -52, std: 88}}
+      RL (PPO) (paper): {paper: {mean: 3980, std: 669}}
       Full distillation (authors'): {dataset: rl2sl/ant-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: 3115, std: 319}}
   - label: HalfCheetah-v4
     cells:
       Random: {random: halfcheetah}
+      Random (paper): {paper: {mean: -282, std: 79}}
+      RL (PPO) (paper): {paper: {mean: 1908, std: 1347}}
       Full distillation (authors'): {dataset: rl2sl/halfcheetah-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: 2226, std: 242}}
   - label: Hopper-v4
     cells:
       Random: {random: hopper}
+      Random (paper): {paper: {mean: 21, std: 23}}
+      RL (PPO) (paper): {paper: {mean: 1441, std: 532}}
       Full distillation (authors'): {dataset: rl2sl/hopper-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: 2168, std: 302}}
   - label: Humanoid-v4
     cells:
       Random: {random: humanoid}
+      Random (paper): {paper: {mean: 123, std: 37}}
+      RL (PPO) (paper): {paper: {mean: 631, std: 486}}
       Full distillation (authors'): {dataset: rl2sl/humanoid-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: 544, std: 32}}
   - label: HumanoidStandup-v4
     cells:
       Random: {random: humanoidstandup}
+      Random (paper): {paper: {mean: 34034, std: 3028}}
+      RL (PPO) (paper): {paper: {mean: 104950, std: 53667}}
       Full distillation (authors'): {dataset: rl2sl/humanoidstandup-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: 138478, std: 6037}}
   - label: InvertedDoublePendulum-v4
     cells:
       Random: {random: inverteddoublependulum}
+      Random (paper): {paper: {mean: 57, std: 16}}
+      RL (PPO) (paper): {paper: {mean: 7553, std: 1036}}
       Full distillation (authors'): {dataset: rl2sl/inverteddoublependulum-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: 1235, std: 427}}
   - label: Reacher-v4
     cells:
       Random: {random: reacher}
+      Random (paper): {paper: {mean: -42.95, std: 4.05}}
       RL (PPO): {run: distillation/ppo-reacher-v4}
+      RL (PPO) (paper): {paper: {mean: -5.63, std: 0.22}}
       Full distillation (distillhub): {dataset: distillhub/reacher-k64}
       Full distillation (authors'): {dataset: rl2sl/reacher-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: -7.78, std: 0.57}}
   - label: Walker2d-v4
     cells:
       Random: {random: walker2d}
+      Random (paper): {paper: {mean: 2.1, std: 5.1}}
+      RL (PPO) (paper): {paper: {mean: 3537, std: 432}}
       Full distillation (authors'): {dataset: rl2sl/walker2d-k64, obs_norm: warmup}
+      Full distillation (paper): {paper: {mean: 331.7, std: 117}}
