@@ -181,6 +181,9 @@ def evaluate(
                                   max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, on_step=on_step)
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
+    if task.family != "atari" and any(s.family == "nature_cnn" for s in specs):
+        raise DistillhubError(f"`{dist.name}` samples nature_cnn learners (alpha_a, the Atari CNN); `{dataset.name}` is a "
+                              f"{task.family} dataset, whose learners are MLPs: use an mlp(...) spec")
     per_chunk = max(1, max_envs // n_episodes)
     scores = []
     for lo in range(0, n_learners, per_chunk):
@@ -284,8 +287,11 @@ def _atari_batch(dataset: Dataset, specs, generator: torch.Generator, device):
     from distillhub.learners.cnn import CNNBatch, encoder_keys
 
     level = int(dataset.card.meta["encoder"].get("level") or 0)
-    if any(s.family != "mlp" or s.L != 2 or s.h != 64 or s.act != "tanh" for s in specs):
-        raise DistillhubError("on Atari the learner is alpha_a (the Nature CNN): use lambda, ortho-1, xe or xe-1")
+    if any(s.family != "nature_cnn" and (s.L != 2 or s.h != 64 or s.act != "tanh") for s in specs):
+        raise DistillhubError("on Atari the learner is alpha_a (the Nature CNN): use lambda, ortho-1, xe or xe-1, "
+                              "or a variant such as `nature_cnn(act=elu,init=kaiming)`")
+    if len({s.act for s in specs if s.family == "nature_cnn"} | ({"relu"} if any(s.family == "mlp" for s in specs) else set())) > 1:
+        raise DistillhubError("these Atari learners mix activations; evaluate one activation per cell")
     missing = [k for k in encoder_keys(level) if k not in dataset.extras]
     if missing:
         raise DistillhubError(f"dataset `{dataset.name}` has encoder level {level} but lacks tensor(s) {', '.join(missing)}")

@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 
 from distillhub.learners.spec import LearnerSpec
-from distillhub.learners.stack import init_bias, init_layer
+from distillhub.learners.stack import activation, init_bias, init_layer
 
 __all__ = ["CNNBatch", "encoder_forward", "cnn_learner_forward", "N_LAYERS", "encoder_keys"]
 
@@ -45,10 +45,12 @@ def encoder_forward(enc: dict[str, torch.Tensor], x: torch.Tensor, level: int) -
     return h
 
 
-def cnn_learner_forward(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, *, shared: bool) -> torch.Tensor:
+def cnn_learner_forward(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, *, shared: bool,
+                        act: str = "relu") -> torch.Tensor:
     """Layers ``[level, 5)`` of ``n`` learners. ``h`` is the encoder's output, shared by every learner
-    (``[B, ...]``) or one batch per learner (``[n, B, ...]``). Returns logits ``[n, B, A]``."""
-    return _layers(params, h, level, shared, _conv, _matmul)
+    (``[B, ...]``) or one batch per learner (``[n, B, ...]``). Returns logits ``[n, B, A]``. ``act`` follows
+    every layer but the last (alpha_a: ReLU; other activations are ``nature_cnn`` learner variants)."""
+    return _layers(params, h, level, shared, _conv, _matmul, act)
 
 
 def _conv(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int, groups: int) -> torch.Tensor:
@@ -59,8 +61,10 @@ def _matmul(h: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int) -> to
     return torch.matmul(h, w) + b.unsqueeze(-2)
 
 
-def _layers(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, shared: bool, conv, linear) -> torch.Tensor:
+def _layers(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, shared: bool, conv, linear,
+            act: str = "relu") -> torch.Tensor:
     """The body of ``cnn_learner_forward`` with its convolution and linear layers passed in."""
+    fn = activation(act) or (lambda v: v)
     n = params[0].shape[0]
     j = 0
     layer = level
@@ -70,10 +74,10 @@ def _layers(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, share
         else:
             B = h.shape[1]
             x = conv(h.transpose(0, 1).reshape(B, n * h.shape[2], *h.shape[3:]), params[0], params[1], layer, n)
-        x = F.relu(x)
+        x = fn(x)
         j, layer = 2, layer + 1
         while layer < 3:
-            x = F.relu(conv(x, params[j], params[j + 1], layer, n))
+            x = fn(conv(x, params[j], params[j + 1], layer, n))
             j, layer = j + 2, layer + 1
         B = x.shape[0]
         h = x.reshape(B, n, -1).transpose(0, 1)  # [n, B, 3136]
@@ -83,16 +87,17 @@ def _layers(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, share
     while layer < N_LAYERS:
         h = linear(h, params[j], params[j + 1], layer)
         if layer < N_LAYERS - 1:
-            h = F.relu(h)
+            h = fn(h)
         j, layer = j + 2, layer + 1
     return h
 
 
-def _infer(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, *, shared: bool) -> torch.Tensor:
+def _infer(params: tuple[torch.Tensor, ...], h: torch.Tensor, level: int, *, shared: bool,
+           act: str = "relu") -> torch.Tensor:
     """``cnn_learner_forward`` for inference on the CPU, faster with one frame per learner (16
     learners: about 12 instead of 16 ms on one core of the 2-core benchmark machine): the same logits
     up to the order of float additions (``_fast_conv``, ``_sparse_linear``)."""
-    return _layers(params, h, level, shared, _fast_conv, _sparse_linear)
+    return _layers(params, h, level, shared, _fast_conv, _sparse_linear, act)
 
 
 def _fast_conv(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int, groups: int) -> torch.Tensor:
@@ -110,7 +115,8 @@ def _sparse_linear(h: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int
     meet a nonzero of ``h``. That product is bound by reading ``w`` (6.4 MB per learner); ``h`` follows
     a ReLU, so about half its entries are exactly zero and a weighted gather of the other rows
     (``embedding_bag``, one bag per learner) reads half the memory: the same sum, added in another
-    order. The choice depends on shapes only, so a learner's logits do not depend on its batch."""
+    order. The choice depends on shapes only, so a learner's logits do not depend on its batch. (Only a
+    ReLU makes ``h`` sparse; with another activation the gather is still exact, just not faster.)"""
     if layer != 3 or h.dim() != 3 or h.shape[1] != 1 or not w.is_contiguous():
         return _matmul(h, w, b, layer)
     n, _, K = h.shape
@@ -145,9 +151,15 @@ class CNNBatch:
     def order(self) -> torch.Tensor:
         return torch.arange(self.n)
 
+    @property
+    def act(self) -> str:
+        """The activation of every learner here: a ``nature_cnn`` spec's ``act``, else alpha_a's ReLU."""
+        return _act_of(self.specs)
+
     @classmethod
     def init(cls, specs: list[LearnerSpec], n_actions: int, generator: torch.Generator, *, level: int = 0,
              encoder: dict[str, torch.Tensor] | None = None, device="cpu") -> CNNBatch:
+        _act_of(specs)  # one activation per batch
         layers = _shapes(n_actions)[level:]
         weights: list[list[torch.Tensor]] = [[] for _ in layers]
         biases: list[list[torch.Tensor]] = [[] for _ in layers]
@@ -178,7 +190,7 @@ class CNNBatch:
         shared = x.dim() == 4
         params = self.params if params is None else params
         run = _infer if x.device.type == "cpu" and not torch.is_grad_enabled() else cnn_learner_forward
-        return run(params, self.features(x.to(params[0].dtype)), self.level, shared=shared).float()
+        return run(params, self.features(x.to(params[0].dtype)), self.level, shared=shared, act=self.act).float()
 
     def cast(self, dtype: torch.dtype) -> CNNBatch:
         """These learners for inference in ``dtype``: weights, encoder and activations. In
@@ -204,7 +216,7 @@ class CNNBatch:
         h = self.features(x)
 
         def loss(p):
-            out = cnn_learner_forward(p, h, self.level, shared=True)
+            out = cnn_learner_forward(p, h, self.level, shared=True, act=self.act)
             return (out - y).pow(2).mean(dim=(-2, -1)).sum()
 
         grads = torch.func.grad(loss)(self.params)
@@ -212,3 +224,10 @@ class CNNBatch:
 
     def unsort(self, values: torch.Tensor) -> torch.Tensor:
         return values
+
+
+def _act_of(specs) -> str:
+    acts = {s.act if s.family == "nature_cnn" else "relu" for s in specs}
+    if len(acts) > 1:
+        raise ValueError(f"a CNNBatch holds learners of one activation, got {', '.join(sorted(acts))}")
+    return acts.pop() if acts else "relu"

@@ -1,7 +1,8 @@
 """Learner distributions (Lambda): how the evaluator and PPMO sample learners.
 
 The paper's six (Table 1) are registered by name; any learner spec string is also a
-distribution (every learner has that architecture, only the initialisation is random).
+distribution (every learner has that architecture, only the initialisation is random), and so is any
+search space, ``space:NAME`` (every learner's architecture is drawn from it).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import torch
 from distillhub.errors import InvalidSpecError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
 
-__all__ = ["Distribution", "DISTRIBUTIONS", "get_distribution", "parse_arch_grid", "grid_distributions"]
+__all__ = ["Distribution", "DISTRIBUTIONS", "get_distribution", "parse_arch_grid", "grid_distributions", "space_distribution"]
 
 
 @dataclass(frozen=True)
@@ -65,10 +66,28 @@ DISTRIBUTIONS: dict[str, Distribution] = {
 }
 
 
+def space_distribution(ref: str) -> Distribution:
+    """Learners drawn independently from a search space (``space:mlp``, or ``space:PATH.yaml``): each
+    learner's architecture is a fresh draw, so a dataset distilled for it is distilled for the space."""
+    from distillhub.learners.space import load_space
+
+    space = load_space(ref)
+
+    def sampler(n: int, g: torch.Generator) -> list[LearnerSpec]:
+        seed = int(torch.randint(0, 2**62, (1,), generator=g))
+        return space.sample(n, seed, unique=False)
+
+    return Distribution(f"space:{ref}", sampler, f"an architecture drawn from the search space `{space.name}` per learner "
+                        f"({space.size()} architectures)")
+
+
 def get_distribution(name: str) -> Distribution:
-    """A registered distribution by name, or a fixed architecture from a learner spec string."""
+    """A registered distribution by name, a search space (``space:mlp``, ``space:my_space.yaml``; see
+    :mod:`distillhub.learners.space`), or a fixed architecture from a learner spec string."""
     if name in DISTRIBUTIONS:
         return DISTRIBUTIONS[name]
+    if name.startswith("space:"):
+        return space_distribution(name[len("space:"):])
     if "(" in name:
         spec = LearnerSpec.parse(name)
         return Distribution(str(spec), _fixed(spec), f"every learner is {spec}")

@@ -23,6 +23,11 @@ INITS = ("orthogonal", "xavier", "kaiming", "default")
 HIDDEN_GAIN = math.sqrt(2.0)
 OUTPUT_GAIN = 0.01
 LEAKY_RELU_SLOPE = 0.01
+FAMILIES = ("mlp", "nature_cnn")
+_DEFAULT_ACT = {"mlp": "tanh", "nature_cnn": "relu"}
+# alpha_a on [4, 84, 84] frames: (parameters, multiply-adds) of conv0..2 and the 3136 -> 512 layer
+_NATURE_CNN_BODY = [(4 * 64 * 32 + 32, 400 * 32 * 256), (32 * 16 * 64 + 64, 81 * 64 * 512),
+                    (64 * 9 * 64 + 64, 49 * 64 * 576), (3136 * 512 + 512, 3136 * 512)]
 
 _SPEC_RE = re.compile(r"^\s*(\w+)\s*\((.*)\)\s*$")
 
@@ -41,21 +46,30 @@ class LearnerSpec:
     so ``mlp(init=default,out_gain=1.0)`` is exactly a stack of ``nn.Linear`` layers (scaling the output
     layer down is the point of ``out_gain`` for every init). ``gain`` overrides every layer's gain, the
     output layer's included. ``L = 0`` is a single linear layer.
+
+    ``family="nature_cnn"`` is alpha_a, the Nature CNN of the Atari learners, whose shape is fixed (``L`` and
+    ``h`` are not part of it) and whose ``act`` (ReLU unless given) follows every layer but the last;
+    ``init`` and the gains apply to its convolutions and linear layers alike. An ``mlp`` spec on an Atari
+    dataset keeps its old meaning: alpha_a with that spec's init and gains (ReLU).
     """
 
     L: int = 2
     h: int = 64
-    act: str = "tanh"
+    act: str | None = None  # tanh for mlp, relu for nature_cnn
     init: str = "orthogonal"
     gain: float | None = None
     out_gain: float = OUTPUT_GAIN
     family: str = "mlp"
 
     def __post_init__(self) -> None:
+        if self.family not in FAMILIES:
+            raise InvalidSpecError(f"unknown learner family `{self.family}`; known: {', '.join(FAMILIES)}")
+        if self.act is None:
+            object.__setattr__(self, "act", _DEFAULT_ACT[self.family])
         if isinstance(self.act, str) and self.act in ACTIVATION_ALIASES:
             object.__setattr__(self, "act", ACTIVATION_ALIASES[self.act])
-        if self.family != "mlp":
-            raise InvalidSpecError(f"unknown learner family `{self.family}`; known: mlp")
+        if self.family == "nature_cnn" and (self.L, self.h) != (2, 64):
+            raise InvalidSpecError("a nature_cnn learner has alpha_a's fixed shape; L and h are not among its fields")
         if not isinstance(self.L, int) or isinstance(self.L, bool) or self.L < 0:
             raise InvalidSpecError(f"learner depth L must be an integer >= 0, got {self.L!r}")
         if not isinstance(self.h, int) or isinstance(self.h, bool) or self.h < 1:
@@ -87,18 +101,25 @@ class LearnerSpec:
 
     def flops(self, in_dim: int, out_dim: int) -> int:
         """Multiply-adds times two of one forward pass of one input (biases and activations not counted)."""
+        if self.family == "nature_cnn":
+            return 2 * (sum(m for _, m in _NATURE_CNN_BODY) + 512 * out_dim)
         w = self.widths(in_dim, out_dim)
         return sum(2 * a * b for a, b in zip(w[:-1], w[1:]))
 
     def widths(self, in_dim: int, out_dim: int) -> list[int]:
+        if self.family != "mlp":
+            raise InvalidSpecError(f"`{self}` is not an MLP: it has no layer widths")
         return [in_dim] + [self.h] * self.L + [out_dim]
 
     def n_params(self, in_dim: int, out_dim: int) -> int:
+        if self.family == "nature_cnn":
+            return sum(p for p, _ in _NATURE_CNN_BODY) + 512 * out_dim + out_dim
         w = self.widths(in_dim, out_dim)
         return sum(a * b + b for a, b in zip(w[:-1], w[1:]))
 
     def __str__(self) -> str:
-        parts = [f"L={self.L}", f"h={self.h}", f"act={self.act}", f"init={self.init}"]
+        parts = [f"L={self.L}", f"h={self.h}"] if self.family == "mlp" else []
+        parts += [f"act={self.act}", f"init={self.init}"]
         if self.gain is not None:
             parts.append(f"gain={float(self.gain)!r}")
         if self.out_gain != OUTPUT_GAIN:
@@ -130,6 +151,8 @@ class LearnerSpec:
             key, value = key.strip(), value.strip()
             if not sep or not value:
                 raise InvalidSpecError(f"malformed learner spec `{text}`: `{item}` is not key=value")
+            if key in ("L", "h") and kwargs["family"] == "nature_cnn":
+                raise InvalidSpecError(f"learner spec `{text}`: a nature_cnn has alpha_a's fixed shape; drop `{key}`")
             if key in ("L", "h"):
                 try:
                     kwargs[key] = int(value)

@@ -9,11 +9,10 @@ computes what the same learner built alone computes, up to float summation order
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import math
 
 import torch
 import torch.nn.functional as F
