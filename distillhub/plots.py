@@ -38,6 +38,7 @@ __all__ = [
     "check_output",
     "curves_figure",
     "dataset_figure",
+    "fidelity_figure",
     "figure_pixels",
     "mujoco_observation_names",
     "save_figure",
@@ -523,6 +524,8 @@ def table_figure(long: pd.DataFrame, *, kind: str, title: str = "", order: Seque
     distributions, Table 1) a heatmap; a ``comparison`` (Tables 2 and 4) grouped bars per row, its
     columns in ``order`` where given (the definition's ``columns``), else in order of appearance.
     """
+    if kind == "fidelity" and long is not None and "archs" in long.attrs:
+        return fidelity_figure(long.attrs["archs"], title=title)
     if long is None or not len(long) or "mean" not in long.columns:
         return None
     long = long[long["mean"].notna()]
@@ -554,7 +557,35 @@ def table_plot_from_results(exp, out_dir: str | os.PathLike) -> Path | None:
     if not csv.is_file():
         raise RunNotFoundError(f"no saved results at {csv}: run `distillhub table {exp.path}` first",
                                path=str(csv))
-    return write_table_plot(exp, pd.read_csv(csv), out_dir)
+    long = pd.read_csv(csv)
+    archs = Path(out_dir) / f"{exp.name}-archs.csv"
+    if exp.kind == "fidelity" and archs.is_file():
+        long.attrs["archs"] = pd.read_csv(archs)
+    return write_table_plot(exp, long, out_dir)
+
+
+def fidelity_figure(archs: pd.DataFrame, *, x: str = "one_step", y: str = "gt_mean", title: str = "") -> Figure:
+    """A fidelity study's scatter: each architecture's proxy score (``x``, the one-step score) against
+    its RL return (``y``, the mean over PPO seeds, whiskers their spread across seeds), coloured by depth
+    ``L`` (Okabe-Ito), with Spearman's rho in the title (``title`` goes above it)."""
+    from scipy import stats as sstats
+
+    fig = _figure(WIDTH_IN, 5.2)
+    ax = fig.add_subplot()
+    depths = sorted(int(v) for v in archs["L"].unique())
+    for L in depths:  # one colour per depth, the same in every study
+        sub = archs[archs["L"] == L]
+        err = sub["gt_std"] if "gt_std" in sub.columns else None
+        ax.errorbar(sub[x], sub[y], yerr=err, fmt="o", ms=4, color=OKABE_ITO[L % len(OKABE_ITO)], alpha=0.85,
+                    elinewidth=0.6, capsize=0, label=f"L = {L}" + (" (linear)" if L == 0 else ""))
+    rho = sstats.spearmanr(archs[x], archs[y]).statistic if len(archs) > 2 else float("nan")
+    ax.set_xlabel({"one_step": "one-step score (mean over learners)"}.get(x, x), fontsize=_FONT)
+    ax.set_ylabel("RL return after PPO (mean over seeds; whiskers: std)" if y == "gt_mean" else y, fontsize=_FONT)
+    _style(ax, grid_axis="both")
+    ax.legend(title="hidden layers", fontsize=_FONT - 1, title_fontsize=_FONT - 1, frameon=False, loc="best")
+    head = f"Spearman rho = {rho:.2f} over {len(archs)} architectures"
+    fig.suptitle((_wrap(title, 110) + "\n" if title else "") + head, fontsize=_FONT + 1)
+    return fig
 
 
 # ============================================================================================ curves

@@ -1,0 +1,192 @@
+"""Ground truth by RL: every architecture trained with PPO for a fixed budget, several seeds, scored,
+and cached on disk so that any dataset of the same task reuses it.
+
+A result is keyed by (task, learner spec, PPO settings, environment steps, seed, scoring episodes,
+protocol version) and stored as one small JSON file under ``$DISTILLHUB_CACHE/groundtruth/<task>/``.
+Because a policy trained in a batch is bit for bit the policy trained alone (:mod:`.ppo`), a cached
+result does not depend on which other architectures were trained beside it, so studies of different
+spaces, sizes or datasets share their entries.
+
+The missing policies are packed into chunks of about ``chunk`` policies (the seeds of an architecture
+stay together: they are one stack), balanced by their cost (multiply-adds per step), and each chunk is one
+batched run. With ``jobs > 1`` the chunks run in that many worker processes, each on one torch thread;
+a chunk's results are cached as soon as it ends, so an interrupted study resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from tqdm.auto import tqdm
+
+from distillhub.envs.tasks import Task, task_from_dict
+from distillhub.errors import InvalidSettingsError
+from distillhub.fidelity.ppo import PPOConfig, check_trainable, shape_key, train_policies
+from distillhub.learners.spec import LearnerSpec
+
+__all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "ground_truth"]
+
+GT_PROTOCOL = "batched-ppo-v1"  # bump when training or scoring changes meaning: old entries stop matching
+
+
+def cache_dir(task: Task) -> Path:
+    from distillhub.registry.cache import cache_root
+
+    return cache_root() / "groundtruth" / task.name
+
+
+def cache_key(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, config: PPOConfig, episodes: int) -> dict[str, Any]:
+    """Everything a cached result depends on (``env_steps`` as trained: whole rollouts)."""
+    return {"protocol": GT_PROTOCOL, "task": task.name, "env_id": task.env_id, "env_kwargs": dict(task.env_kwargs),
+            "spec": str(spec), "seed": int(seed), "env_steps": config.epochs_for(env_steps) * config.rollout_steps,
+            "ppo": config.to_dict(), "episodes": int(episodes)}
+
+
+def _path(task: Task, key: dict[str, Any]) -> Path:
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
+    return cache_dir(task) / f"{digest}.json"
+
+
+def _read(path: Path, key: dict[str, Any]) -> dict[str, Any] | None:
+    try:
+        entry = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return entry if entry.get("key") == key else None
+
+
+def _write(path: Path, entry: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".json", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(entry, f)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _cost(spec: LearnerSpec, task: Task) -> float:
+    return spec.flops(task.obs_dim, task.n_actions) + 2 * 4_800  # + the critic's, about the same for all
+
+
+def _chunks(task: Task, members: list[tuple[LearnerSpec, int]], chunk: int) -> list[list[tuple[LearnerSpec, int]]]:
+    """Members packed into chunks of at most ``chunk`` policies (one shape stays in one chunk where it
+    fits), largest cost first, each into the cheapest chunk with room (longest-processing-time packing)."""
+    by_shape: dict[tuple, list[tuple[LearnerSpec, int]]] = defaultdict(list)
+    for m in members:
+        by_shape[shape_key(m[0])].append(m)
+    pieces = []
+    for group in by_shape.values():
+        for i in range(0, len(group), chunk):
+            pieces.append(group[i : i + chunk])
+    pieces.sort(key=lambda p: -sum(_cost(s, task) for s, _ in p))
+    n = max(1, math.ceil(len(members) / chunk))
+    bins: list[list[tuple[LearnerSpec, int]]] = [[] for _ in range(n)]
+    load = [0.0] * n
+    for piece in pieces:
+        fits = [i for i in range(n) if len(bins[i]) + len(piece) <= chunk] or [min(range(n), key=lambda i: len(bins[i]))]
+        i = min(fits, key=lambda j: load[j])
+        bins[i] += piece
+        load[i] += sum(_cost(s, task) for s, _ in piece)
+    return [b for b in bins if b]
+
+
+def _train_chunk(task_dict: dict, members: list[tuple[str, int]], env_steps: int, config: dict, episodes: int) -> list[dict]:
+    """A worker process's job: one chunk, trained and scored (plain data in and out)."""
+    task = task_from_dict(task_dict)
+    cfg = PPOConfig(**config)
+    results = train_policies(task, [(LearnerSpec.parse(s), seed) for s, seed in members], env_steps=env_steps,
+                             config=cfg, episodes=episodes)
+    return [{"spec": str(r.spec), "seed": r.seed, "score": r.score, "returns": r.returns,
+             "train_returns": r.train_returns, "env_steps": r.env_steps, "seconds": r.seconds} for r in results]
+
+
+def ground_truth(
+    task: Task,
+    specs: Sequence[LearnerSpec | str],
+    *,
+    seeds: int | Sequence[int] = 3,
+    env_steps: int = 100_000,
+    config: PPOConfig | None = None,
+    episodes: int = 20,
+    jobs: int = 1,
+    chunk: int = 48,
+    cache: bool = True,
+    progress: bool = False,
+) -> pd.DataFrame:
+    """Each architecture of ``specs`` trained by PPO on ``task`` for ``env_steps`` environment steps
+    with each seed of ``seeds`` (an int ``n`` means seeds ``0..n-1``), then scored over ``episodes``
+    episodes with sampled actions. One row per (spec, seed): ``spec, seed, score, train_return,
+    env_steps, seconds, cached``; cached results are read, missing ones trained and written."""
+    check_trainable(task)
+    config = config or PPOConfig()
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not seed_list:
+        raise InvalidSettingsError("ground truth needs at least one seed")
+    if not isinstance(env_steps, int) or env_steps < 1:
+        raise InvalidSettingsError(f"the PPO budget must be a positive number of environment steps, got {env_steps!r}")
+    if not isinstance(episodes, int) or episodes < 1:
+        raise InvalidSettingsError(f"ground-truth scoring needs at least one episode, got {episodes!r}")
+    if jobs < 1 or chunk < 1:
+        raise InvalidSettingsError(f"jobs and chunk must be positive, got {jobs} and {chunk}")
+    specs = [LearnerSpec.parse(s) if isinstance(s, str) else s for s in specs]
+    wanted = list(dict.fromkeys((s, seed) for s in specs for seed in seed_list))
+    found: dict[tuple[str, int], dict[str, Any]] = {}
+    keys = {}
+    for spec, seed in wanted:
+        key = keys[(str(spec), seed)] = cache_key(task, spec, seed, env_steps=env_steps, config=config, episodes=episodes)
+        entry = _read(_path(task, key), key) if cache else None
+        if entry is not None:
+            found[(str(spec), seed)] = {**entry, "cached": True}
+    missing = [(s, seed) for s, seed in wanted if (str(s), seed) not in found]
+    if missing:
+        chunks = _chunks(task, missing, chunk)
+        bar = tqdm(total=len(missing), desc=f"PPO ground truth ({task.name})", unit="policy", disable=not progress,
+                   dynamic_ncols=True)
+
+        def store(rows: list[dict]) -> None:
+            for r in rows:
+                key = keys[(r["spec"], r["seed"])]
+                entry = {"key": key, **{k: r[k] for k in ("score", "returns", "train_returns", "env_steps", "seconds")}}
+                if cache:
+                    _write(_path(task, key), entry)
+                found[(r["spec"], r["seed"])] = {**entry, "cached": False}
+            bar.update(len(rows))
+
+        args = [(task.to_dict(), [(str(s), seed) for s, seed in c], env_steps, config.to_dict(), episodes) for c in chunks]
+        start = time.perf_counter()
+        try:
+            if jobs == 1 or len(chunks) == 1:
+                for i, a in enumerate(args):
+                    bar.set_postfix_str(f"chunk {i + 1}/{len(args)} ({len(a[1])} policies)")
+                    store(_train_chunk(*a))
+            else:
+                import multiprocessing as mp
+                from concurrent.futures import ProcessPoolExecutor, as_completed
+
+                with ProcessPoolExecutor(max_workers=min(jobs, len(args)), mp_context=mp.get_context("spawn")) as pool:
+                    futures = [pool.submit(_train_chunk, *a) for a in args]
+                    for done, fut in enumerate(as_completed(futures), 1):
+                        store(fut.result())
+                        bar.set_postfix_str(f"{done}/{len(args)} chunks, {time.perf_counter() - start:.0f} s")
+        finally:
+            bar.close()
+    rows = []
+    for spec, seed in wanted:
+        e = found[(str(spec), seed)]
+        tr = [v for v in e["train_returns"] if not math.isnan(v)]
+        rows.append({"spec": str(spec), "seed": seed, "score": e["score"], "train_return": tr[-1] if tr else float("nan"),
+                     "env_steps": e["env_steps"], "seconds": e["seconds"], "cached": e["cached"]})
+    return pd.DataFrame(rows)

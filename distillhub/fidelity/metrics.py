@@ -1,0 +1,114 @@
+"""How well a proxy score ranks architectures the way the ground truth does, with bootstrap intervals.
+
+For a proxy ``p`` and ground truth ``t`` over the same architectures:
+
+- ``spearman``: Spearman's rho (average ranks for ties);
+- ``kendall``: Kendall's tau-b (ties counted as tau-b does);
+- ``spearman_top5`` / ``top10`` / ``top20``: Spearman's rho among the k architectures best by ``t``
+  (does the proxy order the good ones?); NaN with fewer than k architectures;
+- ``top1_pct_of_best``: the true return of the proxy's favourite, as % of the true best (the
+  favourite's return is averaged over the architectures tied for the proxy's best score);
+- ``regret_at_1_pct``: 100 minus that, the share of the best return lost by trusting the proxy.
+
+Each comes with a 95% percentile bootstrap interval over architectures (resampled with replacement,
+proxy and truth together). The **noise ceiling** applies the same metrics to the ground truth against
+itself: one half of its seeds as the "proxy", the other half as the truth, averaged over every way of
+splitting the seeds in two (three splits for three seeds). No proxy can be expected to beat it by much;
+it is conservative, since each half has fewer seeds than the full ground truth.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+from scipy import stats as sstats
+
+__all__ = ["METRICS", "TOP_K", "bootstrap_metrics", "noise_ceiling", "rank_metrics", "seed_splits"]
+
+TOP_K = (5, 10, 20)
+METRICS = ("spearman", "kendall", *(f"spearman_top{k}" for k in TOP_K), "top1_pct_of_best", "regret_at_1_pct")
+
+
+def _spearman(a: np.ndarray, b: np.ndarray) -> float:
+    if len(a) < 2 or np.all(a == a[0]) or np.all(b == b[0]):
+        return float("nan")
+    ra, rb = sstats.rankdata(a), sstats.rankdata(b)
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def _kendall(a: np.ndarray, b: np.ndarray) -> float:
+    if len(a) < 2 or np.all(a == a[0]) or np.all(b == b[0]):
+        return float("nan")
+    return float(sstats.kendalltau(a, b, variant="b").statistic)
+
+
+def rank_metrics(proxy, truth) -> dict[str, float]:
+    """Every metric of :data:`METRICS` for one proxy against one ground truth (see the module docstring)."""
+    p, t = np.asarray(proxy, dtype=np.float64), np.asarray(truth, dtype=np.float64)
+    if p.shape != t.shape or p.ndim != 1:
+        raise ValueError(f"proxy and truth must be 1-D of one length, got {p.shape} and {t.shape}")
+    out = {"spearman": _spearman(p, t), "kendall": _kendall(p, t)}
+    order = np.argsort(-t, kind="stable")
+    for k in TOP_K:
+        top = order[:k]
+        out[f"spearman_top{k}"] = _spearman(p[top], t[top]) if len(t) >= k else float("nan")
+    best = t.max()
+    fav = t[p == p.max()].mean()
+    pct = 100.0 * fav / best if best > 0 else float("nan")
+    out["top1_pct_of_best"] = float(pct)
+    out["regret_at_1_pct"] = float(100.0 - pct)
+    return out
+
+
+def _interval(samples: list[dict[str, float]], key: str) -> tuple[float, float]:
+    v = np.array([s[key] for s in samples], dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if len(v) < max(10, len(samples) // 2):  # mostly undefined resamples: no interval
+        return float("nan"), float("nan")
+    lo, hi = np.percentile(v, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def bootstrap_metrics(fn: Callable[[np.ndarray], dict[str, float]], n: int, *, n_resamples: int = 1000,
+                      seed: int = 0) -> dict[str, tuple[float, float, float]]:
+    """``{metric: (value, ci_low, ci_high)}`` where ``fn(index)`` computes the metrics on the architectures
+    ``index`` (all ``n`` for the value; ``n_resamples`` resamples with replacement for the interval)."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 12]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # constant resamples: their metrics are NaN, and left out
+        point = fn(np.arange(n))
+        samples = [fn(rng.integers(0, n, n)) for _ in range(n_resamples)] if n_resamples and n >= 2 else []
+    return {k: (point[k], *(_interval(samples, k) if samples else (float("nan"), float("nan")))) for k in point}
+
+
+def seed_splits(n_seeds: int) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
+    """Every split of seed columns ``0..n-1`` into two halves (sizes ``n // 2`` and the rest), each once."""
+    if n_seeds < 2:
+        return []
+    k = n_seeds // 2
+    out, seen = [], set()
+    for a in itertools.combinations(range(n_seeds), k):
+        b = tuple(i for i in range(n_seeds) if i not in a)
+        if (b, a) in seen:
+            continue
+        seen.add((a, b))
+        out.append((a, b))
+    return out
+
+
+def noise_ceiling(per_seed: np.ndarray) -> Callable[[np.ndarray], dict[str, float]]:
+    """The metrics function of the noise ceiling for ``per_seed`` ground truth ``[n_archs, n_seeds]``:
+    each split's half-mean against the other half-mean, averaged over :func:`seed_splits`."""
+    splits = seed_splits(per_seed.shape[1])
+
+    def fn(index: np.ndarray) -> dict[str, float]:
+        if not splits:
+            return dict.fromkeys(METRICS, float("nan"))
+        rows = [rank_metrics(per_seed[index][:, list(a)].mean(1), per_seed[index][:, list(b)].mean(1))
+                for a, b in splits]
+        return {k: float(np.mean([r[k] for r in rows])) for k in METRICS}
+
+    return fn
