@@ -19,6 +19,7 @@ EPILOG = """examples:
   distillhub distill mujoco --env Reacher-v4 --k 64 --time-budget-s 2700
   distillhub rl cartpole --dims 2
   distillhub rl mujoco --env Reacher-v4
+  distillhub fidelity cartpole-2d-k3 --space mlp --n-archs 200 --ppo-steps 100000 --seeds 3 --jobs 2
 
 Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
 
@@ -216,6 +217,25 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Delete the cached revisions of NAME (or only NAME@revision).")
     rm.add_argument("name", metavar="NAME")
 
+    fi = sub.add_parser(
+        "fidelity", help="does the one-step score rank architectures as RL training does?",
+        description="Sample architectures from a search space, score each by the dataset's one-step score and by "
+        "baselines (parameter count, FLOPs, synflow, a random dataset of the same shape), train each by PPO on the "
+        "real environment for a fixed budget with several seeds (batched; cached in DISTILLHUB_CACHE/groundtruth, "
+        "shared by every dataset of the task), and report Spearman, Kendall tau-b, Spearman within the top 5/10/20, "
+        "top-1 %% of best and regret@1 with 95%% bootstrap intervals, beside the ground truth's noise ceiling. "
+        "Writes OUT/fidelity.md, .csv, .json, -archs.csv and .png.",
+        epilog="example: distillhub fidelity cartpole-2d-k3 --space mlp --n-archs 200 --ppo-steps 100000 --seeds 3 "
+        "--jobs 2")
+    fi.add_argument("dataset", metavar="DATASET", help="a bundled name (cartpole-2d-k3), an artifact folder or .pt file")
+    fi.add_argument("--out", metavar="DIR", help="where to write the results (default: runs/fidelity-<dataset>)")
+    fi.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    from distillhub.fidelity.ppo import PPOConfig
+    from distillhub.fidelity.study import FidelitySettings
+
+    add_settings_arguments(fi, FidelitySettings)
+    add_settings_arguments(fi.add_argument_group("ground-truth PPO (defaults: distillhub rl cartpole's)"), PPOConfig)
+
     pu = sub.add_parser("push", help="publish a dataset folder to a Hugging Face dataset repo",
                         description="Upload an artifact folder (dataset.safetensors + README.md card) to a Hugging "
                         "Face dataset repo, creating it if needed, and print the pinned revision to pull it by. "
@@ -319,9 +339,25 @@ def cmd_table(args: argparse.Namespace) -> int:
     (out_dir / f"{exp.name}.md").write_text(header + render(long, wide, "md") + "\n")
     (out_dir / f"{exp.name}.csv").write_text(render(long, wide, "csv"))
     (out_dir / f"{exp.name}.json").write_text(render(long, wide, "json"))
+    if "archs" in long.attrs:  # a fidelity study: every architecture's scores beside the metrics
+        (out_dir / f"{exp.name}-archs.csv").write_text(long.attrs["archs"].to_csv(index=False))
     png = write_table_plot(exp, long, out_dir)
     _emit((exp.title + "\n" if args.format == "table" else "") + render(long, wide, args.format), args)
     print(f"wrote {out_dir / exp.name}.md, .csv and .json" + (" and .png" if png else ""), file=sys.stderr)
+    return 0
+
+
+def cmd_fidelity(args: argparse.Namespace) -> int:
+    from distillhub.distill.settings import settings_from_args
+    from distillhub.fidelity.ppo import PPOConfig
+    from distillhub.fidelity.study import FidelitySettings, run_fidelity
+
+    settings, ppo = settings_from_args(FidelitySettings, args), settings_from_args(PPOConfig, args)
+    result = run_fidelity(args.dataset, settings, ppo=ppo, progress=not args.no_progress)
+    out = Path(args.out) if args.out else Path("runs") / f"fidelity-{result.dataset.replace('/', '-')}"
+    paths = result.write(out)
+    print(result.summary() + "\n\n" + result.table().to_string())
+    print(f"wrote {', '.join(p.name for p in paths)} in {out}", file=sys.stderr)
     return 0
 
 
@@ -479,7 +515,7 @@ def cmd_push(args: argparse.Namespace) -> int:
 
 COMMANDS = {"eval": cmd_eval, "table": cmd_table, "import": cmd_import, "distill": cmd_distill, "rl": cmd_rl,
             "list": cmd_list, "search": cmd_search, "show": cmd_show, "pull": cmd_pull, "verify": cmd_verify,
-            "rm": cmd_rm, "push": cmd_push, "curves": cmd_curves}
+            "rm": cmd_rm, "push": cmd_push, "curves": cmd_curves, "fidelity": cmd_fidelity}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,8 @@ __all__ = [
     "SourceUnavailableError",
     "OutputPathError",
     "RunNotFoundError",
+    "InvalidSettingsError",
+    "UnsupportedTaskError",
     "did_you_mean",
 ]
 
@@ -117,3 +119,11 @@ class RunNotFoundError(DistillhubError, FileNotFoundError):
 
     def __str__(self) -> str:
         return self.args[0]
+
+
+class InvalidSettingsError(DistillhubError, ValueError):
+    """A setting out of its range (a budget of zero steps, a negative learning rate); the message names it."""
+
+
+class UnsupportedTaskError(DistillhubError, ValueError):
+    """A task an operation has no implementation for (e.g. no batched RL trainer for ground truth)."""

@@ -123,13 +123,14 @@ class Experiment:
     convergence: bool = False
     runs: list[dict[str, str]] = field(default_factory=list)
     within: list[dict[str, Any]] = field(default_factory=list)  # comparison: {column, paper, sigmas} checks
+    fidelity: dict[str, Any] = field(default_factory=dict)  # fidelity: FidelitySettings fields, plus ppo: {...}
 
     def resolve(self, ref: str) -> Path:
         p = Path(ref)
         return p if p.is_absolute() else (self.path.parent / p).resolve()
 
 
-_KINDS = ("table", "arch-grid", "random-agent", "comparison", "cost")
+_KINDS = ("table", "arch-grid", "random-agent", "comparison", "cost", "fidelity")
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -190,6 +191,8 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
         long, wide = _comparison(exp, n, m, sd, device, progress)
     elif exp.kind == "cost":
         long, wide = _cost(exp)
+    elif exp.kind == "fidelity":
+        long, wide = _fidelity(exp, n_learners, n_episodes, seed, progress)
     else:
         rows = []
         bar = _bar(len(exp.tasks), "random agent", progress)
@@ -296,6 +299,25 @@ def within_paper(exp: Experiment, long: pd.DataFrame, check: dict[str, Any]) -> 
             long.loc[ours.index, "within_paper"] = ok
         verdicts[lab] = ok
     return label, verdicts
+
+
+def _fidelity(exp: Experiment, n_learners: int | None, n_episodes: int | None, seed: int | None, progress: bool):
+    """A fidelity study (:func:`distillhub.fidelity.study.run_fidelity`) of the definition's one dataset
+    with its ``fidelity:`` settings (``--agents``/``--episodes``/``--seed`` override the one-step cells').
+    The long rows are the metrics; ``long.attrs["archs"]`` holds every architecture's scores."""
+    from dataclasses import replace
+
+    from distillhub.fidelity.study import run_fidelity, settings_from_mapping
+
+    if len(exp.datasets) != 1:
+        raise DistillhubError(f"{exp.path}: a fidelity study names exactly one dataset under `datasets`")
+    settings, ppo = settings_from_mapping(exp.fidelity, where=str(exp.path))
+    overrides = {k: v for k, v in (("learners", n_learners), ("episodes", n_episodes), ("seed", seed)) if v is not None}
+    result = run_fidelity(_dataset_ref(exp, exp.datasets[0]), replace(settings, **overrides), ppo=ppo, progress=progress)
+    long = result.metrics.copy()
+    long.attrs["archs"] = result.archs
+    exp.notes = [result.summary(), *exp.notes, *result.notes()]
+    return long, result.table()
 
 
 def _cost(exp: Experiment):
