@@ -11,7 +11,7 @@ import torch
 
 from distillhub.dataset import Dataset
 from distillhub.envs.tasks import Task
-from distillhub.errors import DistillhubError
+from distillhub.errors import DistillhubError, InvalidArgumentError
 from distillhub.evaluate.core import cell_seeds, scoring_task
 from distillhub.evaluate.obsnorm import ObsNorm, check_obs_norm
 from distillhub.evaluate.rollout import run_episodes
@@ -24,11 +24,22 @@ __all__ = ["evaluate_df", "evaluate_grid_df", "load", "score", "train"]
 
 def load(name_or_path: str | os.PathLike) -> Dataset:
     """A dataset by bundled name (``cartpole-2d-k3``), artifact folder, or authors' ``.pt`` file."""
-    return load_dataset(name_or_path)
+    return _as_dataset(name_or_path)
 
 
 def _as_dataset(dataset: Dataset | str | os.PathLike) -> Dataset:
-    return dataset if isinstance(dataset, Dataset) else load_dataset(dataset)
+    if isinstance(dataset, Dataset):
+        return dataset
+    if not isinstance(dataset, (str, os.PathLike)):
+        raise InvalidArgumentError(f"expected a Dataset, a dataset name or a path, got {type(dataset).__name__}",
+                                   argument="dataset")
+    from distillhub.limits import check_name
+
+    if not str(dataset).strip():  # Path("") is the current folder: never load that by accident
+        raise InvalidArgumentError("the dataset name is empty; name a dataset (cartpole-2d-k3), a folder or a .pt file",
+                                   argument="dataset")
+    check_name(str(dataset), "dataset name")  # a part over 255 bytes is no file and no registered name
+    return load_dataset(dataset)
 
 
 def train(models: torch.nn.Module | Sequence[torch.nn.Module], dataset: Dataset | str, *, inplace: bool = False):
@@ -51,28 +62,51 @@ def score(
     """Score policies (modules mapping ``[B, *obs]`` to ``[B, n_actions]`` logits) in the task.
 
     Each model runs ``episodes`` episodes at once with actions sampled from softmax(logits).
-    Returns one row per model: ``model, mean, std`` (across episodes) and ``seconds``.
+    Returns one row per model: ``model, mean, std`` (across episodes), ``seconds`` and ``note``. A model
+    with NaN or Inf parameters, or that outputs NaN or Inf logits at any step, cannot act: its row has
+    no score (NaN) and its note says why. A model that cannot take the observations, or returns
+    something other than a float tensor of ``[B, n_actions]``, is refused (``InvalidModelError``).
     """
+    from distillhub.evaluate.guards import cell_bytes, finite_policy
+    from distillhub.learners.modules import check_module, run_module
+    from distillhub.limits import check_count, check_device, check_memory, check_seed
+
+    episodes, seed, dev = check_count(episodes, "episodes"), check_seed(seed), check_device(device)
     task = dataset_or_task if isinstance(dataset_or_task, Task) else _as_dataset(dataset_or_task).task
+    check_memory(cell_bytes(task, n_learners=1, n_episodes=episodes, k=0, specs=[]), f"score(): {episodes} episodes")
     models = [models] if isinstance(models, torch.nn.Module) else list(models)
     names = list(names) if names is not None else [f"model-{i}" for i in range(len(models))]
     if len(names) != len(models):
         raise DistillhubError(f"score(): {len(models)} models but {len(names)} names")
     rows = []
     for name, model in zip(names, models):
-        g = torch.Generator(device=device).manual_seed(cell_seeds(seed)[1])
+        what = f"score(): model `{name}`"
+        check_module(model, what)
+        g = torch.Generator(device=dev).manual_seed(cell_seeds(seed)[1])
         start = time.perf_counter()
-        model = model.to(device)
+        model = model.to(dev)
+        broken = [n for n, p in model.named_parameters() if not bool(torch.isfinite(p).all())]
+        if broken:
+            rows.append({"model": name, "mean": float("nan"), "std": float("nan"), "iqm": float("nan"),
+                         "episodes": episodes, "seconds": 0.0,
+                         "note": f"NaN/Inf parameters ({', '.join(broken[:3])}): not scored"})
+            continue
 
-        def policy(obs: torch.Tensor, model=model) -> torch.Tensor:
-            return model(obs.reshape(-1, *task.obs_shape)).reshape(*obs.shape[:2], task.n_actions)
+        def forward(obs: torch.Tensor, model=model, what=what) -> torch.Tensor:
+            flat = obs.reshape(-1, *task.obs_shape)
+            return run_module(model, flat, (flat.shape[0], task.n_actions), what).float().reshape(
+                *obs.shape[:2], task.n_actions)
 
-        env = task.batched_env((1, episodes), device=device)
+        policy, bad = finite_policy(forward, 1, dev)
+        env = task.batched_env((1, episodes), device=dev)
         with torch.no_grad():
             returns = run_episodes(policy, env, g)[0].double().cpu().numpy()
         s = summarize(returns, seed=seed)
+        note = ""
+        if bool(bad.any()):
+            s, note = dict.fromkeys(s, float("nan")), "NaN/Inf logits in play: it cannot act, not scored"
         rows.append({"model": name, "mean": s["mean"], "std": s["std"], "iqm": s["iqm"], "episodes": episodes,
-                     "seconds": round(time.perf_counter() - start, 3)})
+                     "seconds": round(time.perf_counter() - start, 3), "note": note})
     return pd.DataFrame(rows)
 
 
@@ -104,6 +138,8 @@ def evaluate_df(datasets, distributions=("lambda",), *, n_learners: int = 100, n
     loaded = _checked([_as_dataset(d) for d in datasets], env)
     for ds in loaded:  # refuse an obs_norm a dataset cannot take before any cell runs
         check_obs_norm(obs_norm, ds)
+    if isinstance(distributions, str):  # one distribution (or spec), not a sequence of one-letter names
+        distributions = [distributions]
     return evaluate_table(loaded, list(distributions), n_learners=n_learners, n_episodes=n_episodes, seed=seed,
                           device=device, precision=precision, pipeline=pipeline, obs_norm=obs_norm,
                           max_steps=max_steps, random_agent=random_agent)

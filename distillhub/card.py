@@ -7,6 +7,7 @@ matter and names the first bad field.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -97,6 +98,83 @@ def validate_card(meta: Any, *, source: str = "card") -> None:
         raise InvalidDatasetError(f"{source}: missing required field `encoder.level`", field="encoder.level")
     if "kind" not in meta["provenance"]:
         raise InvalidDatasetError(f"{source}: missing required field `provenance.kind`", field="provenance.kind")
+    _check_fields(meta, source)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_fields(meta: dict[str, Any], source: str) -> None:
+    """The nested fields' types and ranges (everything that reads a card relies on these), and what
+    the evaluator implements: one plain SGD step on the MSE, an encoder of at most 4 layers."""
+    from distillhub.limits import MAX_K, MAX_NAME_BYTES
+
+    def bad(field: str, want: str, got: Any) -> InvalidDatasetError:
+        shown = repr(got) if isinstance(got, (int, float, str)) and len(repr(got)) < 60 else type(got).__name__
+        return InvalidDatasetError(f"{source}: field `{field}` must be {want}, got {shown}", field=field)
+
+    name = meta["name"]
+    if not name.strip() or "\0" in name or any(len(p.encode("utf-8", "surrogateescape")) > MAX_NAME_BYTES
+                                                for p in name.split("/")):
+        raise bad("name", f"a non-empty name whose parts have at most {MAX_NAME_BYTES} bytes", name)
+    if meta["k"] > MAX_K:
+        raise bad("k", f"at most {MAX_K} (a distilled dataset is one small batch)", meta["k"])
+    if meta["k_min"] < 1:
+        raise bad("k_min", "an integer >= 1", meta["k_min"])
+    task = meta["task"]
+    for key, types in (("env_id", (str,)), ("name", (str,)), ("preprocessing", (str,))):
+        if key in task and not isinstance(task[key], types):
+            raise bad(f"task.{key}", "a string", task[key])
+    kwargs = task.get("env_kwargs")
+    if kwargs is not None and not isinstance(kwargs, dict):
+        raise bad("task.env_kwargs", "a mapping (e.g. {dims: 2}) or null", kwargs)
+    if kwargs and "dims" in kwargs and not (_is_int(kwargs["dims"]) and kwargs["dims"] >= 1):
+        raise bad("task.env_kwargs.dims", "an integer >= 1", kwargs["dims"])
+    shape = task["observation_shape"]
+    if not (isinstance(shape, list) and 1 <= len(shape) <= 3 and all(_is_int(s) and s >= 1 for s in shape)):
+        raise bad("task.observation_shape", "a list of 1 to 3 positive integers, e.g. [8] or [4, 84, 84]", shape)
+    space = task["action_space"]
+    if not isinstance(space, dict):
+        raise bad("task.action_space", "a mapping such as {type: discrete, n: 4}", space)
+    if space.get("type") not in ("discrete", "continuous"):
+        raise bad("task.action_space.type", "discrete or continuous", space.get("type"))
+    if space["type"] == "discrete" and not (_is_int(space.get("n")) and space["n"] >= 1):
+        raise bad("task.action_space.n", "a positive integer", space.get("n"))
+    if space["type"] == "continuous" and not (isinstance(space.get("shape"), list) and len(space["shape"]) == 1
+                                              and _is_int(space["shape"][0]) and space["shape"][0] >= 1):
+        raise bad("task.action_space.shape", "a list of one positive integer, e.g. [3]", space.get("shape"))
+    if not isinstance(meta["learner"]["distribution"], str):
+        raise bad("learner.distribution", "a string", meta["learner"]["distribution"])
+    level = meta["encoder"]["level"]
+    if not (_is_int(level) and 0 <= level <= 4):
+        raise bad("encoder.level", "an integer from 0 (full distillation) to 4 (alpha_a's layers [0, 4) frozen)", level)
+    opt = meta["inner_optimizer"]
+    if not _is_number(opt["lr"]):
+        raise bad("inner_optimizer.lr", "a finite number", opt["lr"])
+    for key, want in (("name", "sgd"), ("steps", 1), ("loss", "mse"), ("momentum", 0.0)):
+        if key in opt and not (opt[key] == want and type(opt[key]) is not bool):
+            raise InvalidDatasetError(
+                f"{source}: field `inner_optimizer.{key}` is {opt[key]!r}, but distillhub trains learners with one "
+                "plain SGD step on the MSE (SPEC section 4: name sgd, steps 1, loss mse, momentum 0); a dataset "
+                "distilled for another inner optimiser would be scored wrongly", field=f"inner_optimizer.{key}")
+    if not isinstance(meta["provenance"]["kind"], str):
+        raise bad("provenance.kind", "a string", meta["provenance"]["kind"])
+    if "tags" in meta and not all(isinstance(t, str) for t in meta["tags"]):
+        raise bad("tags", "a list of strings", meta["tags"])
+    for i, r in enumerate(meta.get("results") or []):
+        if not isinstance(r, dict):
+            raise bad(f"results[{i}]", "a mapping", r)
+        for key in ("mean", "std", "iqm", "ci_low", "ci_high"):
+            if key in r and not (r[key] is None or isinstance(r[key], (int, float)) and not isinstance(r[key], bool)):
+                raise bad(f"results[{i}].{key}", "a number", r[key])
+        for key in ("n_learners", "n_episodes", "seed"):
+            if key in r and not _is_int(r[key]):
+                raise bad(f"results[{i}].{key}", "an integer", r[key])
 
 
 def parse_card(text: str, *, source: str = "card", validate: bool = True) -> Card:
@@ -129,9 +207,13 @@ def results_markdown(results: list[dict[str, Any]]) -> str:
         "| distribution | learners x episodes | mean | std | IQM | 95% CI of mean | seed |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
+    def num(v: Any) -> str:  # a card may leave a statistic out (or record NaN: no learner could act)
+        return f"{v:.1f}" if isinstance(v, (int, float)) and not isinstance(v, bool) else "—"
+
     for r in results:
         lines.append(
-            f"| {r['distribution']} | {r['n_learners']} x {r['n_episodes']} | {r['mean']:.1f} | {r['std']:.1f} "
-            f"| {r['iqm']:.1f} | [{r['ci_low']:.1f}, {r['ci_high']:.1f}] | {r['seed']} |"
+            f"| {r.get('distribution', '?')} | {r.get('n_learners', '?')} x {r.get('n_episodes', '?')} "
+            f"| {num(r.get('mean'))} | {num(r.get('std'))} | {num(r.get('iqm'))} "
+            f"| [{num(r.get('ci_low'))}, {num(r.get('ci_high'))}] | {r.get('seed', '?')} |"
         )
     return "\n".join(lines) + "\n"

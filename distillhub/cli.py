@@ -41,6 +41,25 @@ def _positive(text: str) -> int:
     return v
 
 
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if not 0 <= v < 2**64:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2**64), got {v}")
+    return v
+
+
+def _size(text: str) -> int:
+    from distillhub.limits import parse_size
+
+    try:
+        return parse_size(text, what="--memory-limit")
+    except DistillhubError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     from distillhub.distill.settings import PPMOSettings, PPOSettings, add_settings_arguments
     from distillhub.evaluate.tables import FORMATS
@@ -60,6 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--format", choices=FORMATS, default="table", help="output format (default: table)")
         q.add_argument("--output", "-O", metavar="FILE", help="also write the output to FILE (format from --format)")
         q.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+        memory_arg(q)
+
+    def memory_arg(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--memory-limit", type=_size, metavar="SIZE",
+                       help="refuse work estimated to need more memory than SIZE, e.g. 8G or 512MiB (default: "
+                       "DISTILLHUB_MEMORY_LIMIT, or half of this machine's memory)")
 
     e = sub.add_parser(
         "eval", help="train sampled learners one step on datasets and score them",
@@ -79,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--arch-grid rows as the paper's Table 5 labels them (row L has L+1 hidden layers)")
     e.add_argument("--agents", type=_positive, default=100, help="learners per cell (default: 100)")
     e.add_argument("--episodes", type=_positive, default=100, help="episodes per learner (default: 100)")
-    e.add_argument("--seed", type=int, default=0, help="seed of learner inits and episodes (default: 0)")
+    e.add_argument("--seed", type=_seed, default=0, help="seed of learner inits and episodes (default: 0)")
     e.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     e.add_argument("--random-agent", action="store_true", help="add the uniform random agent as a row per dataset")
     e.add_argument("--mirror", metavar="DIR", help="mirror folder for registered datasets not yet cached")
@@ -111,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("experiment", metavar="EXPERIMENT", help="path of the definition, e.g. eval/table1.yaml")
     t.add_argument("--agents", type=_positive, help="override the definition's learners per cell")
     t.add_argument("--episodes", type=_positive, help="override the definition's episodes per learner")
-    t.add_argument("--seed", type=int, help="override the definition's seed")
+    t.add_argument("--seed", type=_seed, help="override the definition's seed")
     t.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
     t.add_argument("--results-dir", metavar="DIR", help="where to write NAME.md/.csv/.json (default: eval/results)")
     t.add_argument("--plot-only", action="store_true",
@@ -133,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--force", action="store_true",
                    help="replace the distillhub dataset already in OUT (its README.md must be a distillhub card; "
                    "other files there are left alone). Without it OUT must be new or empty")
+    memory_arg(i)
 
     d = sub.add_parser("distill", help="distil a dataset with PPMO",
                        description="Distil a dataset with PPMO (the paper's Algorithm 1; Algorithm 2, encoder rollback, "
@@ -247,11 +273,37 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_output(path: str | None) -> None:
+    """Refuse an ``--output`` that cannot be written before any work is done: a folder, a file whose
+    folder is a file, a name too long, a folder that is not writable."""
+    if not path:
+        return
+    from distillhub.errors import OutputPathError
+    from distillhub.limits import check_name
+
+    check_name(path, "--output")
+    p = Path(path)
+    if p.is_dir():
+        raise OutputPathError(f"--output {path} is a folder; name a file in it, e.g. {p / 'results.txt'}", path=path)
+    parent = next((q for q in p.absolute().parents if q.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise OutputPathError(f"cannot write --output {path}: {parent} is a file, not a folder", path=path)
+    if parent is not None and not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputPathError(f"cannot write --output {path}: {parent} is not writable", path=path)
+
+
 def _emit(text: str, args: argparse.Namespace) -> None:
+    if getattr(args, "output", None):  # the file first: a failed write must not look like success
+        from distillhub.errors import OutputPathError
+
+        out = Path(args.output)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(text)
+        except OSError as exc:
+            raise OutputPathError(f"cannot write --output {out}: {exc.strerror or exc.__class__.__name__}",
+                                  path=str(out)) from None
     sys.stdout.write(text)
-    if getattr(args, "output", None):
-        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.output).write_text(text)
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -261,10 +313,17 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from distillhub.evaluate.tables import brief, evaluate_arch_grid, evaluate_table, render
     from distillhub.learners.distributions import get_distribution, parse_arch_grid
     from distillhub.learners.spec import LearnerSpec
+    from distillhub.limits import check_device, check_name
     from distillhub.registry import load_dataset
 
     progress = not args.no_progress
     env = task_for_env(args.env) if args.env else None  # a bad --env fails before anything loads
+    check_device(args.device)
+    _check_output(args.output)
+    for d in args.datasets:  # `eval ""` would otherwise load the current folder
+        if not d.strip():
+            raise InvalidSpecError("DATASET is empty; name a dataset (cartpole-2d-k3), a folder or a .pt file")
+        check_name(d, "DATASET")
 
     def load_all():
         datasets = [load_dataset(d, mirror=args.mirror) for d in args.datasets]
@@ -275,7 +334,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             check_obs_norm(args.obs_norm, ds)
         return datasets
 
-    if args.arch_grid:
+    if args.arch_grid is not None:  # `--arch-grid ""` is a malformed grid, not "no grid"
         if args.precision != "float32" or args.pipeline != "dataset":
             raise InvalidSpecError("--precision and --pipeline are for Atari datasets, whose learner is fixed "
                                    "(alpha_a); --arch-grid evaluates MLP learners: drop one of them")
@@ -318,9 +377,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 def cmd_table(args: argparse.Namespace) -> int:
     from distillhub.evaluate.tables import load_experiment, render, run_experiment
+    from distillhub.limits import check_device
     from distillhub.plots import table_plot_from_results, write_table_plot
 
     exp = load_experiment(args.experiment)
+    check_device(args.device)
+    _check_output(args.output)
     out_dir = Path(args.results_dir) if args.results_dir else exp.path.parent / "results"
     if args.plot_only:
         png = table_plot_from_results(exp, out_dir)
@@ -362,8 +424,12 @@ def cmd_fidelity(args: argparse.Namespace) -> int:
 
 
 def cmd_import(args: argparse.Namespace) -> int:
+    from distillhub.limits import check_name
     from distillhub.registry.legacy import import_legacy, save_imported
 
+    for value, what in ((args.name, "--name"), (args.out, "-o/--out")):
+        if value is not None:
+            check_name(value, what)
     ds = import_legacy(args.path, task=args.task, k=args.k, name=args.name, source_url=args.source_url,
                        encoder=args.encoder)
     out = Path(args.out) if args.out else Path(ds.name.replace("/", "-"))
@@ -518,15 +584,32 @@ COMMANDS = {"eval": cmd_eval, "table": cmd_table, "import": cmd_import, "distill
             "rm": cmd_rm, "push": cmd_push, "curves": cmd_curves, "fidelity": cmd_fidelity}
 
 
+def _os_error(exc: OSError) -> str:
+    """One line for an error the operating system raised: what it said, about which path, and where
+    distillhub's own paths come from."""
+    what = exc.strerror or (str(exc).splitlines() or [exc.__class__.__name__])[0]
+    paths = " -> ".join(str(p) for p in (exc.filename, exc.filename2) if p is not None)
+    hint = " (the dataset cache is DISTILLHUB_CACHE; outputs go where -o/--output/--out say)"
+    return f"{paths}: {what}{hint}" if paths else f"{what}{hint}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from distillhub.limits import memory_limit_of
+
     try:
-        return COMMANDS[args.command](args)
+        with memory_limit_of(getattr(args, "memory_limit", None)):
+            return COMMANDS[args.command](args)
     except DistillhubError as exc:
         if os.environ.get("DISTILLHUB_DEBUG"):
             raise
         print(f"distillhub {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the machine refused (a read-only or full disk, a file where a folder should be)
+        if os.environ.get("DISTILLHUB_DEBUG"):
+            raise
+        print(f"distillhub {args.command}: error: {_os_error(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"distillhub {args.command}: interrupted", file=sys.stderr)

@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
 from distillhub.card import CARD_FORMAT, CITATION, Card, parse_card, render_card, results_markdown
 from distillhub.envs.tasks import MUJOCO_SIZES, Task, task_from_dict
@@ -112,6 +112,9 @@ class Dataset:
             "provenance": provenance,
             "results": [],
         }
+        layers = {k.split(".")[1] for k in extras or {} if k.startswith("encoder.")}
+        if layers and task.family == "atari":  # the encoder's tensors say its level
+            meta["encoder"] = {"level": len(layers), "architecture": "nature-cnn (alpha_a)", "frozen_at_evaluation": True}
         ds = cls(x, y, lr, task, Card(meta), dict(extras or {}))
         ds.validate()
         return ds
@@ -192,6 +195,7 @@ class Dataset:
                 f"{where}: card says inner_optimizer.lr = {card_lr} but tensor `inner_lr` is {float(self.inner_lr)}",
                 field="inner_optimizer.lr",
             )
+        _check_card_against_task(self, where)
 
     # ------------------------------------------------------------------ io
     @classmethod
@@ -209,6 +213,12 @@ class Dataset:
             card = parse_card(card_path.read_text(encoding="utf-8"), source=str(card_path))
         except UnicodeDecodeError:
             raise InvalidDatasetError(f"{card_path}: not a UTF-8 text file", field=CARD_FILE) from None
+        task = task_from_dict(card.meta["task"])
+        from distillhub.limits import check_memory, format_bytes
+
+        size = tensors_path.stat().st_size  # loading copies the file into tensors: refuse one above the limit unread
+        check_memory(size, f"loading {tensors_path} ({format_bytes(size)})",
+                     fix="no distilled dataset is that large; raise the limit if this one really is")
         if verify and "sha256" in card.meta:
             actual = sha256_file(tensors_path)
             if actual != card.meta["sha256"]:
@@ -216,10 +226,7 @@ class Dataset:
                     f"{tensors_path}: sha256 {actual} does not match the card's {card.meta['sha256']} (file corrupt or modified)",
                     field="sha256",
                 )
-        try:
-            tensors = load_file(str(tensors_path))
-        except (SafetensorError, OSError, ValueError) as exc:
-            raise InvalidDatasetError(f"{tensors_path}: not a readable safetensors file ({exc})", field=TENSORS_FILE) from None
+        tensors = _load_tensors(tensors_path, card.meta, task)
         for key in _REQUIRED:
             if key not in tensors:
                 raise InvalidDatasetError(f"{tensors_path}: tensor `{key}` is missing", field=key)
@@ -227,7 +234,6 @@ class Dataset:
         unknown = [k for k in extras if k not in _OPTIONAL and not k.startswith("encoder.")]
         if unknown:
             raise InvalidDatasetError(f"{tensors_path}: unknown tensor(s) {', '.join(unknown)}", field=unknown[0])
-        task = task_from_dict(card.meta["task"])
         ds = cls(tensors["x"], tensors["y"], tensors["inner_lr"], task, card, extras, folder)
         ds.validate()
         return ds
@@ -265,8 +271,13 @@ class Dataset:
         """Train any ``torch.nn.Module`` mapping ``[k, *obs]`` to ``[k, n_actions]`` one step.
 
         Returns the trained module (a copy unless ``inplace``). Uses ``torch.func`` on the
-        module's parameters, so buffers and the module's own code are respected.
+        module's parameters, so buffers and the module's own code are respected. A module that cannot
+        take the dataset (its input size, output type, dtype, BatchNorm in training mode) is refused with
+        one line (:class:`~distillhub.errors.InvalidModelError`).
         """
+        from distillhub.learners.modules import check_module, run_module
+
+        check_module(module, "train()")
         target = module if inplace else copy.deepcopy(module)
         params = {n: p.detach() for n, p in target.named_parameters()}
         buffers = {n: b for n, b in target.named_buffers()}
@@ -274,7 +285,7 @@ class Dataset:
         x, y, lr = self.x.to(dev), self.y.to(dev), float(self.inner_lr)
 
         def loss(p: dict[str, torch.Tensor]) -> torch.Tensor:
-            out = torch.func.functional_call(target, (p, buffers), (x,))
+            out = run_module(lambda v: torch.func.functional_call(target, (p, buffers), (v,)), x, None, "train()")
             if out.shape != y.shape:
                 raise InvalidDatasetError(
                     f"the module maps x {list(x.shape)} to {list(out.shape)}, but the labels are {list(y.shape)}",
@@ -298,6 +309,84 @@ class Dataset:
         from distillhub.plots import dataset_figure
 
         return dataset_figure(self, max_instances=max_instances)
+
+
+def _load_tensors(path: Path, meta: dict[str, Any], task: Task) -> dict[str, torch.Tensor]:
+    """The tensors of a safetensors file, after checking what its header declares (each dtype float32,
+    ``x`` of ``[k, *obs]`` with the card's k and the task's observation shape) before reading any."""
+    from safetensors import safe_open
+
+    where = f"{path}: not a readable safetensors file"
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            declared = {key: f.get_slice(key) for key in f.keys()}
+            for key, sl in declared.items():
+                if sl.get_dtype() != "F32":
+                    raise InvalidDatasetError(f"{path}: tensor `{key}` must be float32, got {sl.get_dtype()}", field=key)
+            if "x" in declared:
+                shape = list(declared["x"].get_shape())
+                if shape[1:] != list(task.obs_shape):
+                    raise InvalidDatasetError(f"{path}: `x` is declared {shape} but {task.label} needs "
+                                              f"[k, {', '.join(map(str, task.obs_shape))}]", field="x")
+                if shape[:1] != [meta["k"]]:
+                    raise InvalidDatasetError(f"{path}: card says k = {meta['k']} but `x` holds "
+                                              f"{shape[0] if shape else 0} instances", field="k")
+            return {key: f.get_tensor(key) for key in declared}
+    except InvalidDatasetError:
+        raise
+    except (SafetensorError, OSError, ValueError, RuntimeError, TypeError, OverflowError) as exc:
+        detail = (str(exc).splitlines() or [type(exc).__name__])[0][:200]
+        raise InvalidDatasetError(f"{where} ({detail})", field=TENSORS_FILE) from None
+
+
+def _check_card_against_task(ds: Dataset, where: str) -> None:
+    """What the card and the tensors say must be what the task is: its name and k_min, an encoder only
+    on Atari (exactly the level's layers, alpha_a's shapes), ``y_logstd`` only for continuous actions,
+    observation statistics only on MuJoCo."""
+    from distillhub.learners.cnn import N_LAYERS, _shapes, encoder_keys
+
+    task, meta = ds.task, ds.card.meta
+    card_task = meta.get("task") or {}
+    if card_task.get("name", task.name) != task.name:
+        raise InvalidDatasetError(f"{where}: card says task.name `{card_task['name']}` but its environment "
+                                  f"({task.env_id} {task.env_kwargs or ''}) is {task.name}", field="task.name")
+    if meta.get("k_min") != task.k_min:
+        raise InvalidDatasetError(f"{where}: card says k_min = {meta.get('k_min')} but {task.label} has k_min "
+                                  f"{task.k_min} (ceil(actions / 2) + 1)", field="k_min")
+    level = (meta.get("encoder") or {}).get("level") or 0
+    encoder = sorted(k for k in ds.extras if k.startswith("encoder."))
+    if task.family != "atari":
+        if level:
+            raise InvalidDatasetError(f"{where}: card field `encoder.level` is {level}, but {task.label} learners are "
+                                      "MLPs with no encoder: encoder levels are for Atari's alpha_a", field="encoder.level")
+        if encoder:
+            raise InvalidDatasetError(f"{where}: tensor `{encoder[0]}` is an encoder weight, but {task.label} "
+                                      "learners have no encoder", field=encoder[0])
+    else:
+        if not 0 <= level < N_LAYERS:
+            raise InvalidDatasetError(f"{where}: encoder level {level} is outside 0..{N_LAYERS - 1} for alpha_a",
+                                      field="encoder.level")
+        want = encoder_keys(level)
+        odd = sorted(set(encoder) - set(want))
+        if odd:
+            raise InvalidDatasetError(f"{where}: tensor `{odd[0]}` is not part of an encoder of level {level} "
+                                      f"(which holds {', '.join(want) or 'no tensors'})", field=odd[0])
+        missing = [k for k in want if k not in ds.extras]
+        if missing:
+            raise InvalidDatasetError(f"{where}: encoder level {level} needs tensor `{missing[0]}`", field=missing[0])
+        shapes = _shapes(task.n_actions)
+        for i in range(level):
+            for key, shape in zip(encoder_keys(i + 1)[-2:], (shapes[i][1], shapes[i][1][:1])):
+                if tuple(ds.extras[key].shape) != tuple(shape):
+                    raise InvalidDatasetError(f"{where}: `{key}` has shape {list(ds.extras[key].shape)}, but alpha_a's "
+                                              f"layer {i} needs {list(shape)}", field=key)
+    if "y_logstd" in ds.extras and task.action_space != "continuous":
+        raise InvalidDatasetError(f"{where}: tensor `y_logstd` is a log-std label for continuous actions, but "
+                                  f"{task.label} has {task.n_actions} discrete actions", field="y_logstd")
+    for key in ("obs_mean", "obs_var"):
+        if key in ds.extras and task.family != "mujoco":
+            raise InvalidDatasetError(f"{where}: tensor `{key}` holds MuJoCo observation statistics, but {task.label} "
+                                      "observations are not normalised", field=key)
 
 
 def _version_hint(task: Task, n: int) -> str:

@@ -17,6 +17,9 @@ __all__ = [
     "UnsafeFileError",
     "UnknownNameError",
     "InvalidSpecError",
+    "InvalidArgumentError",
+    "InvalidModelError",
+    "MemoryLimitError",
     "ChecksumError",
     "OutputExistsError",
     "SourceUnavailableError",
@@ -98,6 +101,29 @@ class SourceUnavailableError(DistillhubError, ConnectionError):
 
 class InvalidSpecError(DistillhubError, ValueError):
     """A malformed learner spec, architecture grid or other textual specification."""
+
+
+class InvalidArgumentError(DistillhubError, ValueError):
+    """An argument out of its range or of the wrong type (a count, a seed, a device); ``argument`` names it."""
+
+    def __init__(self, message: str, *, argument: str | None = None) -> None:
+        super().__init__(message)
+        self.argument = argument
+
+
+class InvalidModelError(DistillhubError, ValueError):
+    """A user's ``torch.nn.Module`` that cannot be trained or scored as asked (its input size, output
+    type, dtype or layers); the message names the problem and the fix."""
+
+
+class MemoryLimitError(DistillhubError, MemoryError):
+    """Work whose estimated memory is above the limit (``distillhub.limits``), refused before anything
+    is allocated; ``needed`` and ``limit`` are in bytes."""
+
+    def __init__(self, message: str, *, needed: int, limit: int) -> None:
+        super().__init__(message)
+        self.needed, self.limit = needed, limit
+
 
 class OutputPathError(DistillhubError, OSError):
     """An output file that cannot be written there (missing or read-only folder); ``path`` names it."""

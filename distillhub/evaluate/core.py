@@ -14,12 +14,23 @@ import torch
 from distillhub.dataset import Dataset
 from distillhub.envs.tasks import Task, task_for_env
 from distillhub.errors import DistillhubError
+from distillhub.evaluate.guards import (
+    cell_size,
+    cell_what,
+    check_cell,
+    check_cell_args,
+    finite_learners,
+    finite_policy,
+    nonfinite_note,
+    preflight_random,
+)
 from distillhub.evaluate.obsnorm import OBS_NORMS, ObsNorm, check_obs_norm
 from distillhub.evaluate.rollout import run_episodes
 from distillhub.evaluate.stats import summarize
 from distillhub.learners.distributions import Distribution, get_distribution
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import LearnerBatch
+from distillhub.limits import check_count
 
 __all__ = [
     "OBS_NORMS", "PRECISIONS", "RANDOM_AGENT", "CellResult", "cell_seeds", "evaluate", "evaluate_random", "play_dtype", "play_task",
@@ -70,9 +81,9 @@ def cell_seeds(seed: int) -> tuple[int, int]:
 def _device(device: str | torch.device | None) -> torch.device:
     if device in (None, "auto"):
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(device)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise DistillhubError("--device cuda was requested but no CUDA device is available; use --device cpu")
+    from distillhub.limits import check_device
+
+    dev = check_device(device)  # one line for `bogus`, `meta`, or cuda where there is none
     return dev
 
 
@@ -124,16 +135,19 @@ def score_policies(
     """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each.
 
     ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits (or, with
-    ``sample``, whatever ``sample`` turns into actions).
+    ``sample``, whatever ``sample`` turns into actions). A policy that outputs NaN or Inf at any step
+    cannot act: its mean is NaN (see :func:`distillhub.evaluate.guards.finite_policy`).
     """
     env = task.batched_env((n_policies, n_episodes), device=device, max_steps=max_steps,
                            **({"norm": norm} if norm is not None else {}))
+    policy, bad = finite_policy(policy, n_policies, device)
     try:
         returns = run_episodes(policy, env, generator, on_step=on_step, **({"sample": sample} if sample else {}))
     finally:
         if hasattr(env, "close"):
             env.close()
-    return returns.mean(dim=1)
+    means = returns.mean(dim=1)
+    return torch.where(bad.to(means.device), torch.full_like(means, float("nan")), means)
 
 
 def evaluate(
@@ -165,8 +179,12 @@ def evaluate(
     :func:`play_task`). ``obs_norm`` says where a MuJoCo dataset's observation statistics come from:
     ``auto`` (the dataset's), ``dataset``, ``warmup``, ``fixed-point`` or an object such as
     ``FixedPoint(tol=1e-3)`` (see :mod:`distillhub.evaluate.obsnorm`); ``warmup_steps`` is the warm-up's
-    length for the named methods.
+    length for the named methods. Before anything is allocated the cell's memory is estimated and
+    refused above the limit (:mod:`distillhub.limits`); learners left with NaN or Inf parameters or
+    outputs get no score (NaN), are left out of the statistics, and the note counts them.
     """
+    n_learners, n_episodes, seed, max_steps = check_cell_args(n_learners, n_episodes, seed, max_steps)
+    max_envs = check_count(max_envs, "max_envs")
     scoring_task(dataset, env)
     check_obs_norm(obs_norm, dataset)
     dtype = play_dtype(precision, dataset)
@@ -176,16 +194,20 @@ def evaluate(
     init_seed, episode_seed = cell_seeds(seed)
     g_init = torch.Generator().manual_seed(init_seed)
     g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
+    what, size = cell_what(dataset, dist, n_learners, n_episodes), cell_size(dataset, task, n_learners, n_episodes, max_envs)
+    per_chunk = size["chunk"]
+    check_cell(task, what, **size)  # the counts alone, before sampling a spec per learner
     if task.family == "mujoco":
         return _evaluate_gaussian(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=dev,
-                                  max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, on_step=on_step)
+                                  max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, on_step=on_step,
+                                  size=size, what=what)
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
+    check_cell(task, what, specs=specs, **size)  # the learners' own sizes (h = 10^9 is refused here)
     if task.family != "atari" and any(s.family == "nature_cnn" for s in specs):
         raise DistillhubError(f"`{dist.name}` samples nature_cnn learners (alpha_a, the Atari CNN); `{dataset.name}` is a "
                               f"{task.family} dataset, whose learners are MLPs: use an mlp(...) spec")
-    per_chunk = max(1, max_envs // n_episodes)
-    scores = []
+    scores, n_bad = [], 0
     for lo in range(0, n_learners, per_chunk):
         chunk = specs[lo : lo + per_chunk]
         if task.family == "atari":
@@ -193,21 +215,26 @@ def evaluate(
         else:
             batch = LearnerBatch.init(chunk, task.obs_dim, task.n_actions, g_init, device=dev)
         trained = dataset.train(batch)
+        ok = finite_learners(trained)  # stack order, as the scores
+        n_bad += int((~ok).sum())
         if dtype != torch.float32:
             trained = trained.cast(dtype)
         with torch.no_grad():
             s = score_policies(trained.forward, task, len(chunk), n_episodes, generator=g_ep, device=dev, on_step=on_step,
                                max_steps=max_steps)
+        s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
         scores.append(trained.unsort(s).cpu())
     seconds = time.perf_counter() - start
-    notes = [dist.note, f"learners play in {precision} (trained in float32)" * (dtype != torch.float32)]
+    scores = torch.cat(scores).double().numpy()
+    notes = [dist.note, f"learners play in {precision} (trained in float32)" * (dtype != torch.float32),
+             nonfinite_note(scores, n_bad)]
     if task is not dataset.task:
         notes.append(f"played on the {task.env_kwargs['pipeline']} pipeline; the dataset was made with "
                      f"{dataset.task.env_kwargs.get('pipeline', 'ale-vector')}")
     note = "; ".join(n for n in notes if n)
     return CellResult(
         dataset.name, dist.name, n_learners, n_episodes, seed,
-        torch.cat(scores).double().numpy(), seconds, str(dev), [str(s) for s in specs], note,
+        scores, seconds, str(dev), [str(s) for s in specs], note,
     )
 
 
@@ -250,7 +277,8 @@ PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
 def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int, n_episodes: int, seed: int, device,
-                       max_steps: int | None, obs_norm: str | ObsNorm, warmup_steps: int, on_step=None) -> CellResult:
+                       max_steps: int | None, obs_norm: str | ObsNorm, warmup_steps: int, on_step=None,
+                       size: dict | None = None, what: str = "this cell") -> CellResult:
     """Continuous control: Gaussian learners (MLP mean + state-independent log-std), actions sampled
     from Normal(mean, exp(log_std)) and clipped to the action bounds. The observation statistics come
     from ``obs_norm`` (see :mod:`distillhub.evaluate.obsnorm`), computed after the learners are trained
@@ -264,6 +292,8 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
     g_ep = torch.Generator(device=device).manual_seed(episode_seed)
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
+    if size is not None:
+        check_cell(task, what, specs=specs, **size)
     batch = dataset.train(LearnerBatch.init(specs, task.obs_dim, task.n_actions, g_init, device=device))
     y_ls = dataset.extras.get("y_logstd", torch.zeros(1, task.n_actions)).to(device)
     lr = dataset.inner_lr.to(device)
@@ -279,7 +309,11 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
         norm, note = method.norm(dataset, play)
         s = score_policies(batch.forward, task, n_learners, n_episodes, generator=g_ep, device=device,
                            max_steps=max_steps, sample=gaussian, norm=norm, on_step=on_step)
-    return CellResult(dataset.name, dist.name, n_learners, n_episodes, seed, batch.unsort(s).cpu().double().numpy(),
+    ok = finite_learners(batch) & bool(torch.isfinite(std).all())  # one shared std: all or none
+    s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
+    scores = batch.unsort(s).cpu().double().numpy()
+    note = "; ".join(n for n in (note, nonfinite_note(scores, int((~ok).sum()))) if n)
+    return CellResult(dataset.name, dist.name, n_learners, n_episodes, seed, scores,
                       time.perf_counter() - start, str(device), [str(x) for x in specs], note)
 
 
@@ -309,8 +343,10 @@ def evaluate_random(
     dataset_name: str | None = None,
     max_steps: int | None = None,
 ) -> CellResult:
-    """The uniform random agent on ``task``: ``n_agents`` x ``n_episodes`` episodes."""
+    """The uniform random agent on ``task``: ``n_agents`` x ``n_episodes`` episodes, all at once."""
+    n_agents, n_episodes, seed, max_steps = check_cell_args(n_agents, n_episodes, seed, max_steps, learners="n_agents")
     dev = _device(device)
+    preflight_random(task, n_agents=n_agents, n_episodes=n_episodes, seed=seed)
     _, episode_seed = cell_seeds(seed)
     g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
     start = time.perf_counter()

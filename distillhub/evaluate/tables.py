@@ -16,6 +16,7 @@ from distillhub.dataset import Dataset
 from distillhub.envs.tasks import parse_task
 from distillhub.errors import DistillhubError, InvalidSpecError, UnknownNameError
 from distillhub.evaluate.core import RANDOM_AGENT, evaluate, evaluate_random, play_task
+from distillhub.evaluate.guards import preflight, preflight_random
 from distillhub.evaluate.obsnorm import ObsNorm
 from distillhub.learners.distributions import Distribution, get_distribution, grid_distributions, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
@@ -44,8 +45,18 @@ def evaluate_table(
     precision: str = "float32",
     pipeline: str | None = None,
 ) -> pd.DataFrame:
-    """One row per (dataset, distribution) cell, plus one random-agent row per dataset if asked."""
+    """One row per (dataset, distribution) cell, plus one random-agent row per dataset if asked.
+    ``distributions`` is a sequence of names, specs or :class:`Distribution` objects; a bare string is one."""
+    if isinstance(distributions, (str, Distribution)):
+        distributions = [distributions]
     dists = [get_distribution(d) if isinstance(d, str) else d for d in distributions]
+    if not dists:
+        raise InvalidSpecError("no learner distribution given; name at least one, e.g. lambda")
+    for ds in datasets:  # every cell's arguments and memory, before the first cell runs
+        for dist in dists:
+            preflight(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, max_steps=max_steps)
+        if random_agent:
+            preflight_random(play_task(ds, pipeline), n_agents=n_learners, n_episodes=n_episodes, seed=seed)
     rows = []
     bar = _bar(len(datasets) * (len(dists) + random_agent), "evaluating", progress)
     for ds in datasets:
@@ -84,6 +95,8 @@ def evaluate_arch_grid(
     """One row per (L, h) cell of ``grid`` (``L=0..5,h=32..256``), with ``L`` and ``h`` columns."""
     grid = parse_arch_grid(grid) if isinstance(grid, str) else grid
     cells = grid_distributions(grid, base or LearnerSpec(), paper_rows=paper_rows)
+    for _, _, dist in cells:  # every cell's arguments and memory, before the first cell runs
+        preflight(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed)
     rows = []
     bar = _bar(len(cells), f"grid {dataset.name}", progress)
     for L, h, dist in cells:
@@ -142,17 +155,89 @@ def load_experiment(path: str | Path) -> Experiment:
     if not path.is_file():
         known = sorted(p.stem for p in path.parent.glob("*.yaml")) if path.parent.is_dir() else []
         raise UnknownNameError("experiment", str(path), [str(path.parent / k) for k in known])
+    if path.stat().st_size > _MAX_DEFINITION_BYTES:
+        raise InvalidSpecError(f"{path}: {path.stat().st_size} bytes is no experiment definition (at most "
+                               f"{_MAX_DEFINITION_BYTES})")
     try:
-        d = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
+        d = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise InvalidSpecError(f"{path}: not a UTF-8 text file") from None
+    except (yaml.YAMLError, RecursionError) as exc:
         raise DistillhubError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
     if not isinstance(d, dict) or d.get("kind") not in _KINDS:
         raise DistillhubError(f"{path}: field `kind` must be one of {', '.join(_KINDS)}")
     known = set(Experiment.__dataclass_fields__) - {"path", "name"}
     unknown = set(d) - known
     if unknown:
-        raise DistillhubError(f"{path}: unknown field(s) {', '.join(sorted(unknown))}")
+        raise DistillhubError(f"{path}: unknown field(s) {', '.join(sorted(unknown, key=str))}")
+    _check_definition(d, path)
     return Experiment(name=path.stem, path=path, **d)
+
+
+_MAX_DEFINITION_BYTES = 1 << 20
+# field -> what each item of the list must be
+_LISTS = {"datasets": dict, "distributions": str, "tasks": str, "notes": str, "rows": dict, "columns": str,
+          "runs": dict, "within": dict}
+_SCALARS = {"title": str, "grid": str, "learner": str, "mirror": str, "paper_rows": bool, "random_agent": bool,
+            "convergence": bool, "paper": dict, "obs_norm": (str, dict)}
+# kind -> the list fields it cannot do without
+_NEEDS = {"table": ("datasets", "distributions"), "arch-grid": ("datasets",), "random-agent": ("tasks",),
+          "comparison": ("rows", "columns"), "cost": ("runs",)}
+
+
+def _check_definition(d: dict[str, Any], path: Path) -> None:
+    """Every field's type and range, so that a malformed definition is one line before anything runs
+    (not a traceback from the middle of a table)."""
+    def bad(msg: str) -> InvalidSpecError:
+        return InvalidSpecError(f"{path}: {msg}")
+
+    def shown(v: Any) -> str:
+        return repr(v) if isinstance(v, (int, float, str)) and len(repr(v)) < 40 else type(v).__name__
+
+    if not isinstance(d.get("title"), str):
+        raise bad(f"field `title` must be a string, got {shown(d.get('title'))}")
+    for key, types in _SCALARS.items():
+        if key in d and key != "title" and not isinstance(d[key], types):
+            raise bad(f"field `{key}` must be {getattr(types, '__name__', 'a string or a mapping')}, got {shown(d[key])}")
+    for key in ("n_learners", "n_episodes", "seed"):
+        if key in d:
+            v, low = d[key], 0 if key == "seed" else 1
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= low):
+                raise bad(f"field `{key}` must be an integer >= {low}, got {shown(v)}")
+    for key, item in _LISTS.items():
+        if key not in d:
+            continue
+        if not isinstance(d[key], list):
+            raise bad(f"field `{key}` must be a list (e.g. `{key}: [...]`), got {shown(d[key])}")
+        for i, v in enumerate(d[key]):
+            if not isinstance(v, item):
+                hint = " such as {label: 2D k=3, source: cartpole-2d-k3}" if key == "datasets" else ""
+                raise bad(f"`{key}[{i}]` must be a {'mapping' if item is dict else 'string'}{hint}, got {shown(v)}")
+    for key in _NEEDS.get(d["kind"], ()):
+        if not d.get(key):
+            raise bad(f"a `{d['kind']}` definition needs a non-empty `{key}` list")
+    for i, e in enumerate(d.get("datasets") or []):
+        if not (isinstance(e.get("source"), str) and e["source"].strip()):
+            raise bad(f"`datasets[{i}]` needs a `source` (a dataset name, folder or .pt file), got {shown(e.get('source'))}")
+        if not isinstance(e.get("label", ""), str) or set(e) - {"label", "source"}:
+            raise bad(f"`datasets[{i}]` takes a string `label` and a `source`, got {sorted(map(str, e))}")
+    for name in d.get("distributions") or []:
+        get_distribution(name)  # an unknown name fails here, with a did-you-mean
+    if d["kind"] == "arch-grid":
+        if not d.get("grid"):
+            raise bad("an `arch-grid` definition needs a `grid`, e.g. grid: \"L=0..5,h=32..256\"")
+        parse_arch_grid(d["grid"])
+    if d.get("learner"):
+        LearnerSpec.parse(d["learner"])
+    for t in d.get("tasks") or []:
+        parse_task(t)
+    for i, r in enumerate(d.get("rows") or []):
+        if not isinstance(r.get("label"), str) or not isinstance(r.get("cells", {}), dict) or any(
+                not isinstance(c, dict) for c in r.get("cells", {}).values()):
+            raise bad(f"`rows[{i}]` needs a string `label` and `cells` mapping columns to mappings")
+    for i, r in enumerate(d.get("runs") or []):
+        if not (isinstance(r.get("run"), str) and isinstance(r.get("label"), str)):
+            raise bad(f"`runs[{i}]` needs a string `run` (a run folder) and a string `label`")
 
 
 def _dataset_ref(exp: Experiment, entry: dict[str, str]) -> Dataset:

@@ -15,6 +15,7 @@ import torch
 
 from distillhub.errors import InvalidSpecError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
+from distillhub.limits import MAX_GRID_VALUES
 
 __all__ = ["Distribution", "DISTRIBUTIONS", "get_distribution", "parse_arch_grid", "grid_distributions", "space_distribution"]
 
@@ -103,19 +104,32 @@ def _parse_axis(key: str, text: str) -> list[int]:
             if lo > hi:
                 raise ValueError
             if key == "L":
+                if hi - lo >= MAX_GRID_VALUES:  # checked before the list is built
+                    raise InvalidSpecError(f"--arch-grid axis `{key}={text}` has {hi - lo + 1} values; at most "
+                                           f"{MAX_GRID_VALUES} per axis")
                 return list(range(lo, hi + 1))
             if lo < 1:
                 raise ValueError
             values = []
             v = lo
-            while v <= hi:
+            while v <= hi and len(values) <= MAX_GRID_VALUES:
                 values.append(v)
                 v *= 2
+            if len(values) > MAX_GRID_VALUES:
+                raise InvalidSpecError(f"--arch-grid axis `{key}={text}` has more than {MAX_GRID_VALUES} values")
             return values
         values = [int(v) for v in text.split(",") if v.strip()]
         if not values:
             raise ValueError
+        if len(values) > MAX_GRID_VALUES:
+            raise InvalidSpecError(f"--arch-grid axis `{key}` has {len(values)} values; at most {MAX_GRID_VALUES} per axis")
+        repeated = sorted({v for v in values if values.count(v) > 1})
+        if repeated:
+            raise InvalidSpecError(f"--arch-grid axis `{key}={text}` repeats {', '.join(map(str, repeated))}; "
+                                   "name each value once")
         return values
+    except InvalidSpecError:
+        raise
     except ValueError:
         raise InvalidSpecError(
             f"malformed --arch-grid axis `{key}={text}`: use a range `lo..hi` (L counts by one, h doubles) or a list `32,48,64`"

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import warnings
 import zipfile
 from functools import cache
 from importlib import resources
@@ -53,7 +54,9 @@ def safe_torch_load(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     if problem is not None:
         raise InvalidDatasetError(f"{path} {problem}: pass the .pt file itself", field="file")
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # what torch says about odd storages (quantized, typed) is not for the user
+            warnings.simplefilter("ignore")
+            obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         if "global" not in str(exc).lower():  # not a refused import, just bytes that do not unpickle
             raise InvalidDatasetError(f"{path}: not a readable torch file (corrupt or not a torch.save archive)",
@@ -83,7 +86,55 @@ def safe_torch_load(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     if not isinstance(obj, dict):
         raise InvalidDatasetError(f"{path}: expected a dict of tensors, got {type(obj).__name__}", field="file")
     walk("", obj)
+    for key, t in flat.items():
+        _check_plain_tensor(path, key, t)
+    _check_declared_size(path, flat)
     return flat
+
+
+def _check_plain_tensor(path: Path, key: str, t: torch.Tensor) -> None:
+    """Only dense, real tensors that hold their values: a sparse, quantized, nested or meta tensor, or
+    a complex one (whose imaginary part a conversion to float32 would silently drop), is refused."""
+    kind = ("a sparse tensor" if t.layout != torch.strided else "a quantized tensor" if t.is_quantized
+            else "a nested tensor" if t.is_nested else "a meta tensor (it holds no values)" if t.is_meta
+            else f"complex ({t.dtype}); its imaginary part would be dropped" if t.is_complex() else None)
+    if kind is not None:
+        raise InvalidDatasetError(f"{path}: tensor `{key}` is {kind}; a distilled dataset holds dense real "
+                                  "float32 tensors", field=key)
+
+
+def _check_declared_size(path: Path, flat: dict[str, torch.Tensor]) -> None:
+    """Refuse a file whose tensors would exceed the memory limit once made dense float32: a stride-0
+    (``expand``-ed) tensor of a 2 KB file may stand for 64 GB. Checked before anything is copied."""
+    from distillhub.limits import check_memory
+
+    if not flat:
+        return
+    need = sum(t.numel() * 4 for t in flat.values())
+    key = max(flat, key=lambda k: flat[k].numel())
+    check_memory(need, f"{path} (its tensor `{key}` of shape {list(flat[key].shape)}, as float32)",
+                 fix="no distilled dataset is that large; raise the limit if this one really is")
+
+
+def _check_instances(path: Path, raw: dict[str, torch.Tensor], xk: str, yk: str, lrk: str, task: Task | None) -> None:
+    """The declared sizes of ``x``, ``y`` and the inner lr, before anything is converted: ``x`` of
+    ``[k, ...]`` with 1 <= k <= ``MAX_K`` (and the task's observation shape when it is given), ``y`` of
+    ``[k, actions]``, one inner lr."""
+    from distillhub.limits import MAX_K
+
+    x, y, lr = raw[xk], raw[yk], raw[lrk]
+    if x.dim() < 2 or y.dim() != 2:
+        raise InvalidDatasetError(f"{path}: `{xk}` has shape {list(x.shape)} and `{yk}` {list(y.shape)}; expected "
+                                  "[k, *observation] and [k, actions]", field=xk if x.dim() < 2 else yk)
+    if not 1 <= x.shape[0] <= MAX_K:
+        raise InvalidDatasetError(f"{path}: `{xk}` declares k = {x.shape[0]} instances; a distilled dataset holds "
+                                  f"1 to {MAX_K}", field=xk)
+    if task is not None and tuple(x.shape[1:]) != task.obs_shape:
+        raise InvalidDatasetError(f"{path}: `{xk}` has shape {list(x.shape)} but {task.label} needs "
+                                  f"[k, {', '.join(map(str, task.obs_shape))}]", field=xk)
+    if lr.numel() != 1:
+        raise InvalidDatasetError(f"{path}: `{lrk}` must be one number (the learned inner learning rate), got shape "
+                                  f"{list(lr.shape)}", field=lrk)
 
 
 def _game_from_path(path: str | None) -> str | None:
@@ -135,7 +186,11 @@ def _encoder_tensors(raw: dict[str, torch.Tensor], path: Path) -> dict[str, torc
         if not idx.isdigit() or int(idx) % 2 or int(idx) > 4 or kind not in ("weight", "bias"):
             raise InvalidDatasetError(f"{path}: unexpected encoder key `{key}` (expected 0.weight, 2.bias, convs.4.weight, ...)",
                                       field=key)
-        out[f"encoder.conv{int(idx) // 2}.{kind}"] = value.float().contiguous()
+        name = f"encoder.conv{int(idx) // 2}.{kind}"
+        if tuple(value.shape) != ENCODER_SHAPES[name]:  # before it is copied (it may be a stride-0 view)
+            raise InvalidDatasetError(f"{path}: `{key}` has shape {list(value.shape)}, expected "
+                                      f"{list(ENCODER_SHAPES[name])}", field=name)
+        out[name] = value.float().contiguous()
     return out
 
 
@@ -176,6 +231,7 @@ def import_legacy(
         if missing:
             raise InvalidDatasetError(f"{path}: missing tensor(s) {', '.join(missing)} of a MuJoCo distiller checkpoint",
                                       field=missing[0])
+        _check_instances(path, raw, "distiller.x", "distiller.y_mean", "distiller.inner_lr", task)
         x, y = raw["distiller.x"].float(), raw["distiller.y_mean"].float()
         lr = raw["distiller.inner_lr"].float().reshape(())
         extras["y_logstd"] = raw["distiller.y_logstd"].float().reshape(1, -1).contiguous()
@@ -189,6 +245,7 @@ def import_legacy(
                 "expected a distiller file with x, y and inner_lr",
                 field=missing[0],
             )
+        _check_instances(path, raw, "x", "y", "inner_lr", task)
         x, y, lr = raw["x"].float(), raw["y"].float(), raw["inner_lr"].float().reshape(())
         task = task or _infer_task(x, y, path, hint)
         family = "atari" if len(task.obs_shape) == 3 else "cartpole"
