@@ -178,3 +178,20 @@ def test_shared_encoder_rollout_equals_separate_policy_and_critic_calls(tmp_path
     for name in ("obs", "actions", "logprobs", "advantages", "returns"):
         assert torch.equal(getattr(a, name), getattr(b, name)), name
     run.env.close()
+
+
+def test_init_from_a_dataset_of_another_game_is_refused(tmp_path):
+    from distillhub.dataset import Dataset
+    from distillhub.distill.policies import init_encoder
+    from distillhub.envs.tasks import atari_task
+
+    enc = {k: v.detach() for k, v in init_encoder(4, torch.Generator().manual_seed(0)).items()}
+    ds = Dataset.from_tensors(torch.rand(4, 4, 84, 84), torch.randn(4, 6), 0.02, atari_task("SpaceInvaders", "gymnasium"),
+                              name="spaceinvaders-k4-l4", provenance={"kind": "distilled", "algorithm": "ppmo"},
+                              extras=enc)
+    ds.card.meta["encoder"] = {"level": 4, "architecture": "nature-cnn (alpha_a)", "frozen_at_evaluation": True}
+    ds.save(tmp_path / "si")
+    proc = run_cli("distill", "atari", "--game", "Pong", "--encoder-level", "4", "--k", "4", "--init-from",
+                   str(tmp_path / "si"), "--meta-epochs", "1", "--n-envs", "1", "--n-steps", "4",
+                   "--out", str(tmp_path / "run"), "--no-progress", check=False)
+    assert proc.returncode == 2 and "SpaceInvadersNoFrameskip-v4" in proc.stderr and "Traceback" not in proc.stderr
