@@ -103,12 +103,13 @@ def _chunks(task: Task, members: list[tuple[LearnerSpec, int]], chunk: int) -> l
     return [b for b in bins if b]
 
 
-def _train_chunk(task_dict: dict, members: list[tuple[str, int]], env_steps: int, config: dict, episodes: int) -> list[dict]:
+def _train_chunk(task_dict: dict, members: list[tuple[str, int]], env_steps: int, config: dict, episodes: int,
+                 on_epoch=None) -> list[dict]:
     """A worker process's job: one chunk, trained and scored (plain data in and out)."""
     task = task_from_dict(task_dict)
     cfg = PPOConfig(**config)
     results = train_policies(task, [(LearnerSpec.parse(s), seed) for s, seed in members], env_steps=env_steps,
-                             config=cfg, episodes=episodes)
+                             config=cfg, episodes=episodes, on_epoch=on_epoch)
     return [{"spec": str(r.spec), "seed": r.seed, "score": r.score, "returns": r.returns,
              "train_returns": r.train_returns, "env_steps": r.env_steps, "seconds": r.seconds} for r in results]
 
@@ -170,8 +171,10 @@ def ground_truth(
         try:
             if jobs == 1 or len(chunks) == 1:
                 for i, a in enumerate(args):
-                    bar.set_postfix_str(f"chunk {i + 1}/{len(args)} ({len(a[1])} policies)")
-                    store(_train_chunk(*a))
+                    def report(e: int, total: int, i: int = i, n: int = len(a[1])) -> None:
+                        bar.set_postfix_str(f"chunk {i + 1}/{len(args)} ({n} policies): rollout {e}/{total}")
+
+                    store(_train_chunk(*a, on_epoch=report))
             else:
                 import multiprocessing as mp
                 from concurrent.futures import ProcessPoolExecutor, as_completed
