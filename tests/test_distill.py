@@ -104,3 +104,21 @@ def test_ppo_baseline_runs_and_checkpoints(tmp_path):
                 "--out", str(out), "--no-progress")
     assert "PPO cartpole-1d after 3 epochs" in proc.stdout
     assert (out / "checkpoint.pt").exists() and len(_curves(out / "curves.csv")) == 3
+
+
+def test_checkpoint_from_before_a_setting_existed_resumes_at_its_default():
+    """A setting added to distillhub after a checkpoint was written is compatible at its default (the
+    behaviour the checkpoint was made with), and refused at any other value."""
+    import dataclasses
+
+    from distillhub.distill.ppmo import check_resume_settings
+    from distillhub.distill.settings import PPMOSettings, field_defaults
+    from distillhub.errors import DistillhubError
+
+    mine = dataclasses.asdict(PPMOSettings(family="mujoco", env="Reacher-v4"))
+    saved = {k: v for k, v in mine.items() if k != "reward_clip"}
+    check_resume_settings(saved, mine, defaults=field_defaults(PPMOSettings))
+    with pytest.raises(DistillhubError, match="reward_clip"):
+        check_resume_settings(saved, {**mine, "reward_clip": 1.0}, defaults=field_defaults(PPMOSettings))
+    with pytest.raises(DistillhubError, match="seed"):
+        check_resume_settings({**saved, "seed": 5}, mine, defaults=field_defaults(PPMOSettings))

@@ -25,7 +25,7 @@ from distillhub.distill.policies import DistilledData, EncoderCritic, init_encod
 from distillhub.distill.runlog import (
     PhaseClock, code_version, drive, hardware, plot_curves, save_checkpoint, start, write_curves, write_run_summary,
 )
-from distillhub.distill.settings import PPMOSettings
+from distillhub.distill.settings import PPMOSettings, field_defaults
 from distillhub.envs.tasks import Task, atari_task, cartpole_task, mujoco_task
 from distillhub.envs.training import make_train_env
 from distillhub.errors import DistillhubError
@@ -56,8 +56,13 @@ def task_of(settings) -> Task:
     raise DistillhubError(f"unknown task family `{settings.family}`; use cartpole, atari or mujoco")
 
 
-def check_resume_settings(saved: dict[str, Any], mine: dict[str, Any]) -> None:
-    diff = [k for k in mine if k not in BUDGET_KEYS and saved.get(k) != mine[k]]
+def check_resume_settings(saved: dict[str, Any], mine: dict[str, Any], *, defaults: dict[str, Any] | None = None) -> None:
+    """Refuse a resume whose settings differ from the checkpoint's (budgets may change). A setting the
+    checkpoint does not have (added to distillhub after it was written) is compatible at its default,
+    ``defaults[key]``, which keeps the behaviour the checkpoint was made with."""
+    defaults = defaults or {}
+    diff = [k for k in mine if k not in BUDGET_KEYS
+            and (saved[k] != mine[k] if k in saved else k not in defaults or defaults[k] != mine[k])]
     if diff:
         raise DistillhubError(
             f"--resume: the checkpoint was made with different settings ({', '.join(diff)}); "
@@ -171,7 +176,7 @@ class PPMORun:
         }
 
     def load_state_dict(self, st: dict[str, Any]) -> None:
-        check_resume_settings(st["settings"], dataclasses.asdict(self.s))
+        check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPMOSettings))
         self.data.load(st["data"])
         self.critic.load_state_dict(st["critic"])
         self.opt_data.load_state_dict(st["opt_data"])

@@ -17,7 +17,7 @@ from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogat
 from distillhub.distill.policies import learner_family, make_critic
 from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
-from distillhub.distill.settings import PPOSettings
+from distillhub.distill.settings import PPOSettings, field_defaults
 from distillhub.envs.training import make_train_env
 from distillhub.evaluate.core import cell_seeds, score_policies
 from distillhub.evaluate.stats import summarize
@@ -61,7 +61,7 @@ class PPORun:
                 "tracker": self.tracker.state(), "epoch": self.epoch, "elapsed": self.elapsed, "history": self.history}
 
     def load_state_dict(self, st: dict[str, Any]) -> None:
-        check_resume_settings(st["settings"], dataclasses.asdict(self.s))
+        check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPOSettings))
         with torch.no_grad():
             for p, q in zip(self.params, st["params"]):
                 p.copy_(q)

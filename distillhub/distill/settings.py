@@ -7,7 +7,7 @@ import dataclasses
 from dataclasses import dataclass, fields
 from typing import Any, get_type_hints
 
-__all__ = ["PPMOSettings", "PPOSettings", "add_settings_arguments", "settings_from_args", "FAMILIES",
+__all__ = ["field_defaults", "PPMOSettings", "PPOSettings", "add_settings_arguments", "settings_from_args", "FAMILIES",
            "family_defaults"]
 
 FAMILIES = ("cartpole", "atari", "mujoco")
@@ -143,6 +143,11 @@ _FAMILY_SKIP = {
     "atari": ("family", "dims", "env"),
     "mujoco": ("family", "dims", "game", "encoder_level", "precision", "critic"),
 }
+
+
+def field_defaults(cls: type) -> dict[str, Any]:
+    """Every field's own default (before any family's)."""
+    return {f.name: f.default for f in fields(cls)}
 
 
 def family_defaults(cls: type, family: str) -> dict[str, Any]:
