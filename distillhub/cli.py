@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from distillhub.errors import DistillhubError, InvalidSpecError
+from distillhub.errors import DistillhubError, InvalidSpecError, one_line
 
 EPILOG = """examples:
   distillhub eval cartpole-2d-k3 --dist lambda,xe,random-h
@@ -609,7 +609,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # the machine refused (a read-only or full disk, a file where a folder should be)
         if os.environ.get("DISTILLHUB_DEBUG"):
             raise
-        print(f"distillhub {args.command}: error: {_os_error(exc)}", file=sys.stderr)
+        print(f"distillhub {args.command}: error: {one_line(_os_error(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"distillhub {args.command}: interrupted", file=sys.stderr)

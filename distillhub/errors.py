@@ -28,6 +28,7 @@ __all__ = [
     "InvalidSettingsError",
     "UnsupportedTaskError",
     "did_you_mean",
+    "one_line",
 ]
 
 
@@ -37,8 +38,23 @@ def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     return f" (did you mean `{close[0]}`?)" if close else ""
 
 
+# control characters a message may carry from a file (a key named "\n", an ANSI escape) -> visible escapes
+_CONTROL = {c: f"\\x{c:02x}" for c in (*range(32), 127) if c != 9} | {10: "\\n", 13: "\\r"}
+
+
+def one_line(text: str) -> str:
+    """``text`` with its control characters (newlines included) shown as escapes: one terminal line."""
+    return text.translate(_CONTROL)
+
+
 class DistillhubError(Exception):
-    """Base class of every error raised by distillhub on purpose."""
+    """Base class of every error raised by distillhub on purpose. The message is always one line:
+    control characters that came from user data (a tensor named ``"\\n"``) are shown as escapes."""
+
+    def __init__(self, *args) -> None:
+        if args and isinstance(args[0], str):
+            args = (one_line(args[0]), *args[1:])
+        super().__init__(*args)
 
 
 class DatasetNotFoundError(DistillhubError, FileNotFoundError):

@@ -190,6 +190,8 @@ TABLES = {  # item 8: malformed table definitions (name -> (YAML text or bytes, 
     "task-unknown": ({"kind": "random-agent", "title": "t", "tasks": ["cartpole-0d"]}, "unknown task"),
     "rows-mapping": ({"kind": "comparison", "title": "t", "rows": {"a": 1}, "columns": ["c"]}, "rows"),
     "row-without-label": ({"kind": "comparison", "title": "t", "rows": [{"cells": {}}], "columns": ["c"]}, "label"),
+    "datasets-repeated": ({**BASE_TABLE, "datasets": [{"source": "cartpole-2d-k3"}] * 2}, "repeats `cartpole-2d-k3`"),
+    "distributions-repeated": ({**BASE_TABLE, "distributions": ["lambda", "lambda"]}, "repeats `lambda`"),
     "learner-malformed": ({**BASE_TABLE, "kind": "arch-grid", "grid": "h=32", "learner": "mlp(L=two)"}, "L"),
     # item 9: sizes a table can ask for, refused before the first cell runs
     "n-learners-huge": ({**BASE_TABLE, "n_learners": 100_000_000}, "memory"),
@@ -679,3 +681,13 @@ def test_every_registered_and_bundled_card_still_loads():
     assert load_index()
     for name in bundled_names():
         load_dataset(name).validate()
+
+
+def test_error_messages_are_one_line_whatever_the_data(tmp_path):
+    """Found by tests/test_fuzz.py: a tensor named "\\n" put a newline into the error line."""
+    torch.save({"\n\x1b[2J": torch.zeros(1)}, tmp_path / "keys.pt")
+    with pytest.raises(InvalidDatasetError) as info:
+        import_legacy(tmp_path / "keys.pt")
+    text = str(info.value)
+    assert "\n" not in text and "\x1b" not in text and "\\n\\x1b[2J" in text
+    assert str(InvalidSpecError("a\r\nb")) == "a\\r\\nb"

@@ -188,6 +188,8 @@ _NEEDS = {"table": ("datasets", "distributions"), "arch-grid": ("datasets",), "r
 def _check_definition(d: dict[str, Any], path: Path) -> None:
     """Every field's type and range, so that a malformed definition is one line before anything runs
     (not a traceback from the middle of a table)."""
+    from distillhub.limits import check_name
+
     def bad(msg: str) -> InvalidSpecError:
         return InvalidSpecError(f"{path}: {msg}")
 
@@ -219,8 +221,19 @@ def _check_definition(d: dict[str, Any], path: Path) -> None:
     for i, e in enumerate(d.get("datasets") or []):
         if not (isinstance(e.get("source"), str) and e["source"].strip()):
             raise bad(f"`datasets[{i}]` needs a `source` (a dataset name, folder or .pt file), got {shown(e.get('source'))}")
+        check_name(e["source"], f"{path}: `datasets[{i}].source`")
         if not isinstance(e.get("label", ""), str) or set(e) - {"label", "source"}:
             raise bad(f"`datasets[{i}]` takes a string `label` and a `source`, got {sorted(map(str, e))}")
+    if d.get("mirror"):
+        check_name(d["mirror"], f"{path}: `mirror`")
+    # a repeated row or column would be two cells in one place of the table
+    rows = {"datasets": [e.get("label") or e.get("source") for e in d.get("datasets") or []],
+            "rows": [r.get("label") for r in d.get("rows") or []]}
+    for key, items in {**rows, **{k: d.get(k) or [] for k in ("distributions", "tasks", "columns")}}.items():
+        repeated = sorted({str(v) for v in items if items.count(v) > 1})
+        if repeated:
+            fix = "give each entry its own `label`" if key == "datasets" else "name each once"
+            raise bad(f"`{key}` repeats {', '.join(f'`{r}`' for r in repeated)}: {fix}")
     for name in d.get("distributions") or []:
         get_distribution(name)  # an unknown name fails here, with a did-you-mean
     if d["kind"] == "arch-grid":
@@ -260,6 +273,11 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
     sd = exp.seed if seed is None else seed
     if exp.kind == "table":
         datasets = [_dataset_ref(exp, e) for e in exp.datasets]
+        names = [ds.name for ds in datasets]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:  # two sources whose cards carry one name would be one row
+            raise InvalidSpecError(f"{exp.path}: datasets {', '.join(f'`{n}`' for n in repeated)} appear twice in "
+                                   "the table: give each entry its own `label`")
         long = evaluate_table(datasets, exp.distributions, n_learners=n, n_episodes=m, seed=sd, device=device,
                               progress=progress, random_agent=exp.random_agent, obs_norm=exp.obs_norm)
         wide = pivot(long, index="dataset", columns="distribution", order=[d.name for d in datasets])
