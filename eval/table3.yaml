@@ -3,8 +3,10 @@
 # are trained together (measured by the run on its final dataset), iterations and datapoints (RL:
 # environment steps it trained on; distillation: the k instances a learner trains on).
 kind: cost
-title: "Table 3: cost on this machine (Pong k = 4 ladder and Reacher-v4 k = 64; training time only)"
+title: "Table 3: cost on this machine (Space Invaders and Centipede l = 4, the Pong k = 4 ladder, Reacher-v4 k = 64; training time only)"
 runs:
+  - {label: "Space Invaders PPMO l=4", run: distillation/spaceinvaders-k4-l4}
+  - {label: "Centipede PPMO l=4", run: distillation/centipede-k10-l4}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
   - {label: "Pong PPMO l=3", run: distillation/atari-pong-k4-l3}
@@ -15,4 +17,5 @@ runs:
   - {label: "Reacher-v4 PPMO full", run: distillation/reacher-k64}
 notes:
   - "Measured on the hardware named in each row (the runs' run.json), torch on one CPU thread; the paper's numbers are from an A100."
-  - "Two runs shared the 2-core machine at times, so per-epoch seconds include some contention."
+  - "Two runs shared the 2-core machine at times, so per-epoch seconds include some contention; the Space Invaders and Centipede runs shared it with other work throughout (load average 3-7 on 2 cores)."
+  - "Space Invaders / Centipede rows: 8 envs x 128 steps a meta-epoch (1,024 agent steps, continuing episodes), bfloat16 autocast, the encoder critic. The Pong rows are the earlier pipeline (8 x 64 steps, float32, a separate critic, fresh episodes each rollout). Before/after on the same machine and game: eval/results/bench_atari_train.md (`python benchmarks/bench_atari_train.py`)."
