@@ -20,7 +20,7 @@ n_episodes: 5
 seed: 0
 notes:
   - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), quoted from SPEC section 5, one decimal here (exact in the CSV/JSON)."
-  - "RL (PPO) and distillhub's distillation exist only for Reacher-v4 so far: each is one run on this 2-core CPU (budgets in eval/distillation/reacher-k64/ and ppo-reacher-v4/run.json); '—' where none has been trained here yet."
+  - "distillhub's distillation exists for Reacher-v4 (20 min) and InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), RL (PPO) for Reacher-v4: each one run on this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet."
   - "The authors' datasets ship no observation statistics: their cells estimate them by a 1000-step warm-up with a running normaliser, then frozen (SPEC section 2). The learners' own fixed point (--obs-norm fixed-point) is compared with it in eval/results/mujoco_fixed_point.md: better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d, so the warm-up stays here; neither reaches the paper on more than one environment."
   - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std for that column."
 rows:
@@ -64,6 +64,7 @@ rows:
       Random: {random: inverteddoublependulum}
       Random (paper): {paper: {mean: 57, std: 16}}
       RL (PPO) (paper): {paper: {mean: 7553, std: 1036}}
+      Full distillation (distillhub): {dataset: distillhub/inverteddoublependulum-k64}
       Full distillation (authors'): {dataset: rl2sl/inverteddoublependulum-k64, obs_norm: warmup}
       Full distillation (paper): {paper: {mean: 1235, std: 427}}
   - label: Reacher-v4
