@@ -15,6 +15,7 @@ runs:
   - {label: "Pong PPMO full", run: distillation/atari-pong-k4}
   - {label: "Reacher-v4 RL (PPO)", run: distillation/ppo-reacher-v4}
   - {label: "Reacher-v4 PPMO full", run: distillation/reacher-k64}
+  - {label: "InvertedDoublePendulum-v4 PPMO full", run: distillation/inverteddoublependulum-k64}
 notes:
   - "Measured on the hardware named in each row (the runs' run.json), torch on one CPU thread; the paper's numbers are from an A100."
   - "Two runs shared the 2-core machine at times, so per-epoch seconds include some contention; the Space Invaders and Centipede runs shared it with other work throughout (load average 3-7 on 2 cores)."
