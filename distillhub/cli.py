@@ -256,11 +256,14 @@ def build_parser() -> argparse.ArgumentParser:
     fi.add_argument("dataset", metavar="DATASET", help="a bundled name (cartpole-2d-k3), an artifact folder or .pt file")
     fi.add_argument("--out", metavar="DIR", help="where to write the results (default: runs/fidelity-<dataset>)")
     fi.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    from distillhub.fidelity.ppo import PPOConfig
+    import dataclasses
+
+    from distillhub.fidelity.ppo import PPO_FIELDS
     from distillhub.fidelity.study import FidelitySettings
 
     add_settings_arguments(fi, FidelitySettings)
-    add_settings_arguments(fi.add_argument_group("ground-truth PPO (defaults: distillhub rl cartpole's)"), PPOConfig)
+    add_settings_arguments(fi.add_argument_group("ground-truth PPO (defaults: distillhub rl cartpole's)"), PPOSettings,
+                           skip=tuple(f.name for f in dataclasses.fields(PPOSettings) if f.name not in PPO_FIELDS))
 
     pu = sub.add_parser("push", help="publish a dataset folder to a Hugging Face dataset repo",
                         description="Upload an artifact folder (dataset.safetensors + README.md card) to a Hugging "

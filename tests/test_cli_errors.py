@@ -21,6 +21,7 @@ import pytest
 import torch
 
 from distillhub.cli import main
+from tests.clitools import fork_server
 
 MARKER = "DISTILLHUB-CLI-PAYLOAD-EXECUTED"
 FAST = ["--agents", "2", "--episodes", "2", "--no-progress"]
@@ -69,31 +70,10 @@ CASES = {
 XFAIL: dict[str, str] = {}
 
 
-FORK_SERVER = r"""
-import json, os, sys, traceback
-import distillhub.cli as cli
-import distillhub.evaluate.tables, distillhub.learners.distributions, distillhub.registry, distillhub.registry.legacy
-jobs, out = json.loads(sys.argv[1]), sys.argv[2]
-for name, argv in jobs.items():
-    sys.stdout.flush(); sys.stderr.flush()
-    pid = os.fork()
-    if pid == 0:
-        for fd, ext in ((1, "out"), (2, "err")):
-            os.dup2(os.open(os.path.join(out, name + "." + ext), os.O_WRONLY | os.O_CREAT | os.O_TRUNC), fd)
-        sys.argv = ["distillhub", *argv]
-        try:
-            rc = cli.main(argv)
-        except SystemExit as exc:
-            rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-        except BaseException:
-            traceback.print_exc()
-            rc = 1
-        sys.stdout.flush(); sys.stderr.flush()
-        os._exit(rc or 0)
-    _, status = os.waitpid(pid, 0)
-    with open(os.path.join(out, name + ".rc"), "w") as f:
-        f.write(str(os.waitstatus_to_exitcode(status)))
-"""
+FORK_SERVER = fork_server(
+    "argv = job",
+    'sys.argv = ["distillhub", *argv]',
+)
 REAL = ("--help", "pickle-file")  # also run as genuine `python -m distillhub` processes
 
 

@@ -44,6 +44,7 @@ from distillhub.learners.distributions import Distribution, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_memory, memory_limit, memory_limit_of, parse_size
 from distillhub.registry.legacy import import_legacy
+from tests.clitools import fork_server
 
 FAST = ["--agents", "2", "--episodes", "2", "--no-progress"]
 BUNDLED = Path(dh.__file__).parent / "data" / "cartpole-2d-k3"
@@ -298,33 +299,12 @@ for _name, (_, _needle) in TENSOR_EDITS.items():
 for _name, (_, _needle) in TABLES.items():
     CLI[f"table-{_name}"] = (["table", f"{{d}}/table-{_name}.yaml", "--no-progress"], {}, _needle)
 
-FORK_SERVER = r"""
-import json, os, resource, signal, sys, traceback
-import distillhub.cli as cli
-import distillhub.evaluate.tables, distillhub.learners.distributions, distillhub.registry, distillhub.registry.legacy
-jobs, out = json.loads(sys.argv[1]), sys.argv[2]
-for name, (argv, env) in jobs.items():
-    sys.stdout.flush(); sys.stderr.flush()
-    pid = os.fork()
-    if pid == 0:
-        os.environ.update(env)
-        resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))  # a regression fails, it does not swap
-        signal.alarm(120)
-        for fd, ext in ((1, "out"), (2, "err")):
-            os.dup2(os.open(os.path.join(out, name + "." + ext), os.O_WRONLY | os.O_CREAT | os.O_TRUNC), fd)
-        try:
-            rc = cli.main(argv)
-        except SystemExit as exc:
-            rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-        except BaseException:
-            traceback.print_exc()
-            rc = 1
-        sys.stdout.flush(); sys.stderr.flush()
-        os._exit(rc or 0)
-    _, status = os.waitpid(pid, 0)
-    with open(os.path.join(out, name + ".rc"), "w") as f:
-        f.write(str(os.waitstatus_to_exitcode(status)))
-"""
+FORK_SERVER = fork_server(
+    "argv, env = job",
+    "os.environ.update(env)",
+    "resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))  # a regression fails, it does not swap",
+    "signal.alarm(120)",
+)
 
 
 @pytest.fixture(scope="module")

@@ -26,11 +26,12 @@ import math
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields, make_dataclass
 
 import torch
 
 from distillhub.distill.common import gae
+from distillhub.distill.settings import PPOSettings
 from distillhub.envs.cartpole import BatchedNDCartPole
 from distillhub.envs.tasks import Task
 from distillhub.errors import InvalidSettingsError, UnsupportedTaskError
@@ -39,41 +40,18 @@ from distillhub.evaluate.rollout import gumbel_argmax, run_episodes
 from distillhub.learners.spec import HIDDEN_GAIN, LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward
 
-__all__ = ["PPOConfig", "PolicyResult", "BatchedPPO", "UnsupportedTaskError", "check_trainable", "shape_key"]
+__all__ = ["PPOConfig", "PPO_FIELDS", "PolicyResult", "BatchedPPO", "UnsupportedTaskError", "check_trainable",
+           "shape_key"]
 
 Params = tuple[torch.Tensor, ...]
 
 
-@dataclass(frozen=True)
-class PPOConfig:
-    """PPO's algorithm settings for ground truth; the defaults are ``distillhub rl cartpole``'s
-    (:class:`~distillhub.distill.settings.PPOSettings`), so a cached result means what that command means."""
+PPO_FIELDS = ("n_envs", "n_steps", "policy_epochs", "minibatch", "gamma", "gae_lambda", "clip", "ent_coef", "vf_coef",
+              "max_grad_norm", "lr", "adam_eps")
+"""The fields of :class:`PPOConfig`: these settings of :class:`~distillhub.distill.settings.PPOSettings`."""
 
-    n_envs: int = 10
-    """Parallel environments per policy."""
-    n_steps: int = 200
-    """Steps per environment per rollout (a rollout is n_envs x n_steps environment steps)."""
-    policy_epochs: int = 4
-    """Passes over each rollout."""
-    minibatch: int = 512
-    """Minibatch size of each update."""
-    gamma: float = 0.99
-    """Discount factor."""
-    gae_lambda: float = 0.95
-    """GAE lambda."""
-    clip: float = 0.2
-    """Probability-ratio clip."""
-    ent_coef: float = 0.01
-    """Entropy bonus coefficient."""
-    vf_coef: float = 0.5
-    """Value-loss coefficient."""
-    max_grad_norm: float = 0.5
-    """Gradient-norm clip of each update (policy and critic together, per policy)."""
-    lr: float = 2.5e-4
-    """Adam learning rate (policy and critic)."""
-    adam_eps: float = 1e-5
-    """Adam epsilon."""
 
+class _PPOConfigMethods:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
@@ -100,6 +78,15 @@ class PPOConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+PPOConfig = make_dataclass(
+    "PPOConfig", [(f.name, f.type, field(default=f.default)) for f in fields(PPOSettings) if f.name in PPO_FIELDS],
+    bases=(_PPOConfigMethods,), frozen=True,
+    namespace={"__module__": __name__, "__doc__": """PPO's algorithm settings for ground truth (frozen): the fields
+    :data:`PPO_FIELDS` of :class:`~distillhub.distill.settings.PPOSettings`, with their types, meanings and defaults
+    (``distillhub rl cartpole``'s), so a cached result means what that command means; here every policy clips its
+    own gradient norm."""})
 
 
 @dataclass
