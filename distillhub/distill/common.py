@@ -15,20 +15,19 @@ from distillhub.evaluate.rollout import sample_actions
 __all__ = ["EpisodeTracker", "Rollout", "autocast", "clipped_surrogate", "collect_rollout", "gae", "mlp_critic"]
 
 
-PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
-
-
 def autocast(precision: str, device: str | torch.device = "cpu"):
     """The forward passes' compute dtype as a context: ``torch.autocast`` for ``bfloat16`` (matmuls and
-    convolutions in bfloat16, reductions and losses in float32), nothing for ``float32``."""
+    convolutions in bfloat16, reductions and losses in float32), nothing for ``float32``. The names are
+    the evaluator's ``--precision`` choices."""
     import contextlib
 
     from distillhub.errors import DistillhubError
+    from distillhub.evaluate.core import PRECISIONS
 
     if precision not in PRECISIONS:
         raise DistillhubError(f"--precision must be one of {', '.join(PRECISIONS)}, got `{precision}`")
     dtype = PRECISIONS[precision]
-    if dtype is None:
+    if dtype == torch.float32:
         return contextlib.nullcontext()
     return torch.autocast(torch.device(device).type, dtype=dtype)
 
