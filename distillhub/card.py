@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import yaml
 
 from distillhub.errors import InvalidDatasetError
 
-__all__ = ["Card", "parse_card", "render_card", "validate_card", "CARD_FORMAT", "CITATION"]
+__all__ = ["CARD_FORMAT", "CITATION", "Card", "card_summary", "parse_card", "render_card", "validate_card"]
 
 CARD_FORMAT = 1
 
@@ -55,7 +55,6 @@ class Card:
 
     meta: dict[str, Any]
     body: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def copy(self) -> Card:
         return Card(copy.deepcopy(self.meta), self.body)
@@ -217,3 +216,24 @@ def results_markdown(results: list[dict[str, Any]]) -> str:
             f"| [{num(r.get('ci_low'))}, {num(r.get('ci_high'))}] | {r.get('seed', '?')} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def card_summary(meta: dict[str, Any], body: str = "", *, cached_path: str | None = None) -> str:
+    """A registered dataset's card as ``distillhub show`` prints it: name, version and license; task; k,
+    encoder level, inner lr and learner; where its bytes come from (``meta["source"]``, the index's) with
+    their sha256; whether it is cached (``cached_path``); its provenance; then the Markdown ``body``."""
+    m, src = meta, meta["source"]
+    lines = [
+        f"{m['name']}  (version {m['version']}, {m['license']})",
+        (f"task: {m['task']['env_id']} {m['task'].get('env_kwargs') or ''}  obs {m['task']['observation_shape']}  "
+         f"actions {m['task']['action_space']}"),
+        (f"k = {m['k']} (k_min {m['k_min']}), encoder level {m['encoder'].get('level', 0)}, "
+         f"inner lr {m['inner_optimizer']['lr']:.4g}, learner {m['learner'].get('distribution')}"),
+        f"source: {src['kind']}  sha256 {m['sha256']}",
+        *(f"  {f['role']}: {f['url']}\n    sha256 {f['sha256']}" for f in src.get("files") or []),
+        f"cached: {cached_path or 'no (distillhub pull ' + m['name'] + ')'}",
+        "provenance:\n  " + yaml.safe_dump(m["provenance"], sort_keys=False, width=100).replace("\n", "\n  ").rstrip(),
+        "",
+        body.rstrip(),
+    ]
+    return "\n".join(lines)

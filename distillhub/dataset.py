@@ -20,7 +20,7 @@ from safetensors import SafetensorError
 from safetensors.torch import save_file
 
 from distillhub.card import CARD_FORMAT, CITATION, Card, parse_card, render_card, results_markdown
-from distillhub.envs.tasks import MUJOCO_SIZES, Task, task_from_dict
+from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
 from distillhub.learners.spec import LearnerSpec
 
@@ -112,9 +112,7 @@ class Dataset:
             "provenance": provenance,
             "results": [],
         }
-        layers = {k.split(".")[1] for k in extras or {} if k.startswith("encoder.")}
-        if layers and task.family == "atari":  # the encoder's tensors say its level
-            meta["encoder"] = {"level": len(layers), "architecture": "nature-cnn (alpha_a)", "frozen_at_evaluation": True}
+        task.impl.card_meta(meta, dict(extras or {}))  # e.g. Atari's encoder block, from its tensors
         ds = cls(x, y, lr, task, Card(meta), dict(extras or {}))
         ds.validate()
         return ds
@@ -146,7 +144,7 @@ class Dataset:
                 )
         task = self.task
         if self.x.dim() < 1 or tuple(self.x.shape[1:]) != task.obs_shape:
-            hint = _version_hint(task, self.x.shape[1]) if self.x.dim() == 2 else ""
+            hint = task.impl.size_hint(task, self.x.shape[1]) if self.x.dim() == 2 else ""
             raise InvalidDatasetError(
                 f"{where}: `x` has shape {list(self.x.shape)} but {task.label} needs "
                 f"[k, {', '.join(map(str, task.obs_shape))}]{hint}",
@@ -170,7 +168,7 @@ class Dataset:
             if t.dim() == 1 and len(task.obs_shape) == 1:
                 raise InvalidDatasetError(
                     f"{where}: `{key}` has {t.numel()} values but {task.label} observes {task.obs_dim}"
-                    + _version_hint(task, t.numel()), field=key,
+                    + task.impl.size_hint(task, t.numel()), field=key,
                 )
             raise InvalidDatasetError(
                 f"{where}: `{key}` has shape {list(t.shape)} but {task.label} observes {list(task.obs_shape)}",
@@ -343,8 +341,6 @@ def _check_card_against_task(ds: Dataset, where: str) -> None:
     """What the card and the tensors say must be what the task is: its name and k_min, an encoder only
     on Atari (exactly the level's layers, alpha_a's shapes), ``y_logstd`` only for continuous actions,
     observation statistics only on MuJoCo."""
-    from distillhub.learners.cnn import N_LAYERS, _shapes, encoder_keys
-
     task, meta = ds.task, ds.card.meta
     card_task = meta.get("task") or {}
     if card_task.get("name", task.name) != task.name:
@@ -353,51 +349,10 @@ def _check_card_against_task(ds: Dataset, where: str) -> None:
     if meta.get("k_min") != task.k_min:
         raise InvalidDatasetError(f"{where}: card says k_min = {meta.get('k_min')} but {task.label} has k_min "
                                   f"{task.k_min} (ceil(actions / 2) + 1)", field="k_min")
-    level = (meta.get("encoder") or {}).get("level") or 0
-    encoder = sorted(k for k in ds.extras if k.startswith("encoder."))
-    if task.family != "atari":
-        if level:
-            raise InvalidDatasetError(f"{where}: card field `encoder.level` is {level}, but {task.label} learners are "
-                                      "MLPs with no encoder: encoder levels are for Atari's alpha_a", field="encoder.level")
-        if encoder:
-            raise InvalidDatasetError(f"{where}: tensor `{encoder[0]}` is an encoder weight, but {task.label} "
-                                      "learners have no encoder", field=encoder[0])
-    else:
-        if not 0 <= level < N_LAYERS:
-            raise InvalidDatasetError(f"{where}: encoder level {level} is outside 0..{N_LAYERS - 1} for alpha_a",
-                                      field="encoder.level")
-        want = encoder_keys(level)
-        odd = sorted(set(encoder) - set(want))
-        if odd:
-            raise InvalidDatasetError(f"{where}: tensor `{odd[0]}` is not part of an encoder of level {level} "
-                                      f"(which holds {', '.join(want) or 'no tensors'})", field=odd[0])
-        missing = [k for k in want if k not in ds.extras]
-        if missing:
-            raise InvalidDatasetError(f"{where}: encoder level {level} needs tensor `{missing[0]}`", field=missing[0])
-        shapes = _shapes(task.n_actions)
-        for i in range(level):
-            for key, shape in zip(encoder_keys(i + 1)[-2:], (shapes[i][1], shapes[i][1][:1])):
-                if tuple(ds.extras[key].shape) != tuple(shape):
-                    raise InvalidDatasetError(f"{where}: `{key}` has shape {list(ds.extras[key].shape)}, but alpha_a's "
-                                              f"layer {i} needs {list(shape)}", field=key)
     if "y_logstd" in ds.extras and task.action_space != "continuous":
         raise InvalidDatasetError(f"{where}: tensor `y_logstd` is a log-std label for continuous actions, but "
                                   f"{task.label} has {task.n_actions} discrete actions", field="y_logstd")
-    for key in ("obs_mean", "obs_var"):
-        if key in ds.extras and task.family != "mujoco":
-            raise InvalidDatasetError(f"{where}: tensor `{key}` holds MuJoCo observation statistics, but {task.label} "
-                                      "observations are not normalised", field=key)
-
-
-def _version_hint(task: Task, n: int) -> str:
-    """For a MuJoCo size that another gymnasium version of the environment observes: say so."""
-    if task.family != "mujoco" or n == task.obs_dim:
-        return ""
-    env, _, version = task.env_id.rpartition("-")
-    for other, sizes in MUJOCO_SIZES.items():
-        if other != version and sizes[env][0] == n:
-            return f" ({n} is what {env}-{other} observes: a dataset distilled there says task.env_id {env}-{other})"
-    return ""
+    task.impl.check_extras(ds, where)  # encoder layers, observation statistics
 
 
 def _plain(v: Any) -> Any:

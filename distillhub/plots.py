@@ -124,17 +124,14 @@ def dataset_figure(ds: Dataset, *, max_instances: int | None = None) -> Figure:
       (softmax of ``y``), as in the paper's Figure 3;
     - Atari: the 4 stacked frames, the encoded features when the dataset ships an encoder, and the
       action probabilities over the game's action names;
-    - MuJoCo: the normalised states as a heatmap and the action means with the shared std.
+    - MuJoCo and other continuous control: the (normalised) states as a heatmap and the action means
+      with the shared std;
+    - other discrete-action tasks (the gym family): the states and the action probabilities as heatmaps.
 
     ``max_instances`` caps the instances drawn (default 8 for cart-pole, 6 for Atari, all 64 of a
     MuJoCo set up to 128); the title says when some are left out.
     """
-    family = ds.task.family
-    if family == "cartpole":
-        return _cartpole_figure(ds, max_instances or 8)
-    if family == "atari":
-        return _atari_figure(ds, max_instances or 6)
-    return _mujoco_figure(ds, max_instances or 128)
+    return ds.task.impl.figure(ds, max_instances)
 
 
 def write_dataset_plot(ref: str | os.PathLike, output: str | os.PathLike | None = None, *,
@@ -219,7 +216,9 @@ def _cartpole_figure(ds: Dataset, cap: int) -> Figure:
 def atari_action_names(task) -> list[str]:
     """The game's minimal action set as ale-py names it (``NOOP``, ``FIRE``, ``UPRIGHT``...); indices
     when ale-py is not installed."""
-    game = task.env_id[: -len("NoFrameskip-v4")]
+    from distillhub.families.atari import game_of
+
+    game = game_of(task)
     try:
         from ale_py import ALEInterface, LoggerMode, roms
 
@@ -385,6 +384,31 @@ def _mujoco_figure(ds: Dataset, cap: int) -> Figure:
              "states: " + ("normalised with the dataset's obs_mean/obs_var" if "obs_mean" in ds.extras or norm
                            else "in the learner's input space (no statistics shipped)")]
     ax_t.text(0, 0.5, "\n".join(lines), fontsize=_FONT, va="center", ha="left", transform=ax_t.transAxes)
+    fig.suptitle(_title(ds, note), fontsize=_FONT + 2)
+    return fig
+
+
+def flat_figure(ds: Dataset, cap: int) -> Figure:
+    """Flat observations of any task: continuous actions as MuJoCo's figure, discrete ones as the states
+    beside the action probabilities softmax(y), one row per instance."""
+    if ds.task.action_space == "continuous":
+        return _mujoco_figure(ds, cap)
+    n, note = _shown(ds, cap)
+    x, probs = ds.x[:n].numpy(), _softmax(ds.y[:n].numpy())
+    d, a = x.shape[1], probs.shape[1]
+    fig = _figure(WIDTH_IN, max(3.0, 1.4 + 0.3 * n))
+    ax_x, ax_y = fig.subplots(1, 2, sharey=True, gridspec_kw={"width_ratios": [max(2.0, d / 3), max(1.0, a / 3)]})
+    lim = float(np.abs(x).max()) or 1.0
+    im = ax_x.imshow(x, cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto", interpolation="nearest")
+    fig.colorbar(im, ax=ax_x, label="state", pad=0.01).ax.tick_params(labelsize=_FONT - 2)
+    ax_x.set_xticks(range(d), [f"obs[{i}]" for i in range(d)], rotation=90, fontsize=_FONT - 2)
+    ax_x.set_ylabel("instance", fontsize=_FONT)
+    im = ax_y.imshow(probs, cmap="Greens", vmin=0, vmax=1, aspect="auto", interpolation="nearest")
+    fig.colorbar(im, ax=ax_y, label="action probability softmax(y)", pad=0.02).ax.tick_params(labelsize=_FONT - 2)
+    ax_y.set_xticks(range(a), [f"a{j}" for j in range(a)], fontsize=_FONT - 2)
+    for i in range(n):
+        for j in range(a):
+            ax_y.text(j, i, f"{probs[i, j]:.2f}", ha="center", va="center", fontsize=_FONT - 2)
     fig.suptitle(_title(ds, note), fontsize=_FONT + 2)
     return fig
 

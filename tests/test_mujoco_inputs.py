@@ -198,7 +198,7 @@ def _check_one_line(rc: int, stderr: str, case: str) -> None:
     lines = stderr.strip().splitlines()
     assert len(lines) == 1, stderr
     if case == "unknown-env":
-        assert lines[0].startswith(f"distillhub eval: error: {expected}; known: Ant-v4, Ant-v5, ")
+        assert lines[0].startswith(f"distillhub eval: error: {expected}; known: Acrobot-v1, Ant-v4, Ant-v5, ")
     else:
         assert lines[0] == f"distillhub eval: error: {expected}"
 

@@ -190,9 +190,8 @@ class CNNLearner:
 
 
 def learner_family(task: Task, level: int = 0) -> MLPLearner | GaussianLearner | CNNLearner:
-    if task.family == "atari":
-        return CNNLearner(task, level)
-    return GaussianLearner(task) if task.action_space == "continuous" else MLPLearner(task)
+    """How PPMO and PPO sample, train and run ``task``'s learners (its family decides)."""
+    return task.impl.policy_learner(task, level)
 
 
 def init_encoder(level: int, g: torch.Generator) -> dict[str, nn.Parameter]:
@@ -267,9 +266,5 @@ class EncoderCritic(nn.Module):
 
 
 def make_critic(task: Task, g: torch.Generator) -> nn.Module:
-    """The critic: the alpha_c / alpha_a shape with one output of gain 1.0."""
-    from distillhub.distill.common import mlp_critic
-
-    if task.family == "atari":
-        return NatureCNN(1, g)
-    return mlp_critic(task.obs_dim, g)
+    """The critic: the alpha_c / alpha_a shape with one output of gain 1.0 (its family decides)."""
+    return task.impl.critic(task, g)

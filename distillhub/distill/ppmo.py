@@ -26,7 +26,7 @@ from distillhub.distill.runlog import (
     PhaseClock, code_version, drive, hardware, plot_curves, save_checkpoint, start, write_curves, write_run_summary,
 )
 from distillhub.distill.settings import PPMOSettings, field_defaults
-from distillhub.envs.tasks import Task, atari_task, cartpole_task, mujoco_task
+from distillhub.envs.tasks import Task
 from distillhub.envs.training import make_train_env
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import evaluate
@@ -42,18 +42,9 @@ BUDGET_KEYS = {"meta_epochs", "epochs", "time_budget_s", "checkpoint_every_s", "
 
 def task_of(settings) -> Task:
     """The task a run's settings name (``family`` plus ``dims`` / ``game`` / ``env``)."""
-    if settings.family == "cartpole":
-        return cartpole_task(settings.dims)
-    if settings.family == "atari":
-        game = {g.lower(): g for g in ("Centipede", "MsPacman", "Pong", "SpaceInvaders")}.get(settings.game.lower(),
-                                                                                            settings.game)
-        return atari_task(game, "gymnasium")
-    if settings.family == "mujoco":
-        env, _, version = settings.env.rpartition("-")
-        if version not in ("v4", "v5") or not env:
-            raise DistillhubError(f"--env must be a gymnasium MuJoCo id such as Hopper-v4 or Reacher-v5, got `{settings.env}`")
-        return mujoco_task(env, version)
-    raise DistillhubError(f"unknown task family `{settings.family}`; use cartpole, atari or mujoco")
+    from distillhub.families import get_family
+
+    return get_family(settings.family).task_from_settings(settings)
 
 
 def check_resume_settings(saved: dict[str, Any], mine: dict[str, Any], *, defaults: dict[str, Any] | None = None) -> None:
@@ -71,9 +62,7 @@ def check_resume_settings(saved: dict[str, Any], mine: dict[str, Any], *, defaul
 
 
 def default_name(s: PPMOSettings, task: Task) -> str:
-    if s.family == "atari" and s.encoder_level:
-        return f"{task.name}-k{s.k}-l{s.encoder_level}"
-    return f"{task.name}-k{s.k}" if s.family != "cartpole" else f"cartpole-{s.dims}d-k{s.k}"
+    return task.impl.dataset_name(s, task)
 
 
 class PPMORun:
@@ -85,7 +74,7 @@ class PPMORun:
         if self.s.k <= 0:
             self.s = dataclasses.replace(self.s, k=self.task.k_min)
         level = self.s.encoder_level
-        if level and self.task.family != "atari":
+        if level and not self.task.impl.max_encoder_level:
             raise DistillhubError("--encoder-level applies to Atari only (alpha_a's five layers)")
         if not 0 <= level <= 4:
             raise DistillhubError(f"--encoder-level must be 0..4 (5 would leave no learner: that is plain RL, "
@@ -106,12 +95,7 @@ class PPMORun:
             return torch.randn(s.k, *task.obs_shape, generator=self.g)
         if s.x_init != "states":
             raise DistillhubError(f"--x-init must be 'normal' or 'states', got {s.x_init!r}")
-        if task.family == "cartpole":
-            return task.batched_env(s.k).reset(self.g)
-        states = self.env.reset(self.g)
-        while states.shape[0] < s.k:  # more instances than environments: take later frames too
-            states = torch.cat([states, self.env.step(torch.zeros(self.s.n_envs, dtype=torch.long))[0]])
-        return states[: s.k].clone()
+        return task.impl.initial_states(task, self.env, s.k, s.n_envs, self.g)
 
     def _init_state(self) -> None:
         s, task = self.s, self.task
@@ -312,8 +296,7 @@ class PPMORun:
             provenance={"kind": "distilled", "algorithm": "ppmo"}, extras=t,
         )
         if self.s.encoder_level:
-            ds.card.meta["encoder"] = {"level": self.s.encoder_level, "architecture": "nature-cnn (alpha_a)",
-                                       "frozen_at_evaluation": True}
+            ds.card.meta["encoder"] = self.task.impl.encoder_block(self.s.encoder_level)
         if "obs_mean" in t:
             ds.card.meta["observation_normalisation"] = {
                 "kind": "frozen running mean/variance from distillation", "clip": 10.0, "epsilon": 1e-8}
@@ -323,7 +306,7 @@ class PPMORun:
         """The evaluator's cell on ``ds``. ``fast`` (periodic model selection on Atari): played through
         ale-py's C++ emulators in bfloat16, several times faster than the card's gymnasium pipeline, with
         the same frames except right after a reset; the card's result always uses the card's pipeline."""
-        extra = {"pipeline": "ale-vector", "precision": "bfloat16"} if fast and self.task.family == "atari" else {}
+        extra = dict(self.task.impl.fast_play) if fast else {}
         return evaluate(ds, self.s.distribution, n_learners=n, n_episodes=m, seed=seed,
                         max_steps=(self.s.eval_max_steps or None) if fast else None, **extra)
 
@@ -383,19 +366,12 @@ def kshot_seconds(ds: Dataset, distribution: str, n: int = 16, repeats: int = 3)
     (best of ``repeats``), on this machine's CPU."""
     import time
 
-    from distillhub.evaluate.core import _atari_batch
-    from distillhub.learners.stack import LearnerBatch
-
     dist = get_distribution(distribution)
     best = math.inf
     for r in range(repeats):
         g = torch.Generator().manual_seed(r)
         t0 = time.perf_counter()
         specs = dist.sample(n, g)
-        if ds.task.family == "atari":
-            batch = _atari_batch(ds, specs, g, "cpu")
-        else:
-            batch = LearnerBatch.init(specs, ds.task.obs_dim, ds.task.n_actions, g)
-        ds.train(batch)
+        ds.train(ds.task.impl.learner_batch(ds, specs, g, "cpu"))
         best = min(best, time.perf_counter() - t0)
     return round(best / n, 5)

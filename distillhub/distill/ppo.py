@@ -49,7 +49,7 @@ class PPORun:
 
     @property
     def label(self) -> str:
-        return f"PPO {self.task.env_id if self.task.family != 'cartpole' else self.task.name}"
+        return f"PPO {self.task.label}"
 
     def policy(self, obs: torch.Tensor):
         return self.family.forward(tuple(self.params), obs, self.spec, None)
@@ -112,27 +112,17 @@ class PPORun:
         task, extra = self.task, {}
         with torch.no_grad():
             params = tuple(p.detach().expand(n_copies, *p.shape[1:]) for p in self.params)
-            if task.family == "atari":
-                from distillhub.learners.cnn import CNNBatch
-
-                policy = CNNBatch([self.spec] * n_copies, params, 0, {}).forward
-            elif task.action_space == "continuous":
-                from distillhub.envs.mujoco import RunningNorm
-                from distillhub.learners.stack import mlp_forward
-
+            if task.action_space == "continuous":
                 *mlp, log_std = params
                 std = log_std[:1].exp().reshape(1, 1, -1)
+                policy = task.impl.policy_copies(self.spec, tuple(mlp), n_copies)
+                extra = {"sample": lambda mean, gen: mean + std * torch.randn(mean.shape, generator=gen)}
+                if task.impl.normalises_observations:
+                    from distillhub.envs.mujoco import RunningNorm
 
-                def policy(o):
-                    return mlp_forward(tuple(mlp), o, self.spec.act)
-
-                extra = {"norm": RunningNorm(task.obs_dim, self.env.norm.mean, self.env.norm.var, frozen=True),
-                         "sample": lambda mean, gen: mean + std * torch.randn(mean.shape, generator=gen)}
+                    extra["norm"] = RunningNorm(task.obs_dim, self.env.norm.mean, self.env.norm.var, frozen=True)
             else:
-                from distillhub.learners.stack import mlp_forward
-
-                def policy(o):
-                    return mlp_forward(params, o, self.spec.act)
+                policy = task.impl.policy_copies(self.spec, params, n_copies)
 
             scores = score_policies(policy, task, n_copies, n_episodes, generator=g,
                                     max_steps=self.s.eval_max_steps or None, **extra)

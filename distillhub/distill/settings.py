@@ -7,22 +7,22 @@ import dataclasses
 from dataclasses import dataclass, fields
 from typing import Any, get_type_hints
 
-__all__ = ["field_defaults", "PPMOSettings", "PPOSettings", "add_settings_arguments", "settings_from_args", "FAMILIES",
+__all__ = ["field_defaults", "PPMOSettings", "PPOSettings", "add_settings_arguments", "settings_from_args",
            "family_defaults"]
 
-FAMILIES = ("cartpole", "atari", "mujoco")
 
 
 @dataclass
 class _Common:
     family: str = "cartpole"
-    """Task family: cartpole, atari or mujoco (the CLI's positional argument)."""
+    """Task family: cartpole, atari, mujoco, gym or one a package registers (the CLI's positional argument)."""
     dims: int = 2
     """Degrees of freedom of N-D cart-pole (observation 4N, actions 2N)."""
     game: str = "Pong"
     """Atari game (ALE name, e.g. Pong, Centipede, SpaceInvaders, MsPacman)."""
     env: str = "Hopper-v4"
-    """MuJoCo environment id (gymnasium -v4 as the paper, or -v5)."""
+    """gymnasium environment id: MuJoCo (-v4 as the paper, or -v5), or for the gym family any registered
+    environment with a flat Box observation (Acrobot-v1, Pendulum-v1)."""
     seed: int = 0
     """Seed of every random generator of the run (inits, rollouts, minibatches)."""
     n_envs: int = 10
@@ -125,26 +125,6 @@ class PPOSettings(_Common):
     """Episodes per copy in the final evaluation."""
 
 
-# Per-family defaults (SPEC section 6: clip 0.1 on Atari and MuJoCo; CleanRL-style continuous control has
-# no entropy bonus; Atari rollouts 8 x 128 and periodic evaluations small enough for a CPU).
-_FAMILY_DEFAULTS: dict[str, dict[str, Any]] = {
-    "cartpole": {},
-    "atari": {"clip": 0.1, "n_envs": 8, "n_steps": 128, "minibatch": 256, "x_init": "states", "eval_every": 25,
-              "eval_learners": 4, "eval_episodes": 1, "eval_max_steps": 2000, "final_learners": 8,
-              "final_episodes": 1, "meta_epochs": 2000, "k": 0, "precision": "bfloat16", "inner_lr_lr": 5e-6,
-              "reward_clip": 1.0},
-    "mujoco": {"clip": 0.1, "ent_coef": 0.0, "eval_every": 25, "eval_learners": 20, "eval_episodes": 5,
-               "final_learners": 20, "final_episodes": 5, "k": 64, "inner_lr_lr": 5e-6},
-}
-# settings that mean nothing for a family (hidden from its --help)
-_FAMILY_SKIP = {
-    "cartpole": ("family", "game", "env", "encoder_level", "init_from", "eval_max_steps", "precision", "critic",
-                 "reward_clip"),
-    "atari": ("family", "dims", "env"),
-    "mujoco": ("family", "dims", "game", "encoder_level", "precision", "critic"),
-}
-
-
 def field_defaults(cls: type) -> dict[str, Any]:
     """Every field's own default (before any family's)."""
     return {f.name: f.default for f in fields(cls)}
@@ -152,8 +132,10 @@ def field_defaults(cls: type) -> dict[str, Any]:
 
 def family_defaults(cls: type, family: str) -> dict[str, Any]:
     """Defaults of ``cls`` for ``family`` (only the fields ``cls`` has)."""
+    from distillhub.families import get_family
+
     names = {f.name for f in fields(cls)}
-    return {k: v for k, v in _FAMILY_DEFAULTS[family].items() if k in names}
+    return {k: v for k, v in get_family(family).settings_defaults.items() if k in names}
 
 
 def _field_docs(cls: type) -> dict[str, str]:
@@ -180,14 +162,27 @@ def add_settings_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: 
     docs = _field_docs(cls)
     hints = get_type_hints(cls)
     defaults = family_defaults(cls, family) if family else {}
-    skip = tuple(skip) + (_FAMILY_SKIP[family] if family else ())
+    if family:
+        from distillhub.families import get_family
+
+        skip = tuple(skip) + get_family(family).settings_skip
     for f in fields(cls):
         if f.name in skip:
             continue
         flag = "--" + f.name.replace("_", "-")
         default = defaults.get(f.name, f.default)
-        parser.add_argument(flag, type=hints[f.name], default=default, dest=f.name,
+        kind = parse_bool if hints[f.name] is bool else hints[f.name]  # type=bool would make "False" true
+        parser.add_argument(flag, type=kind, default=default, dest=f.name,
                             help=f"{' '.join(docs.get(f.name, '').split())} (default: {default})")
+
+
+def parse_bool(text: str) -> bool:
+    """A boolean setting's command-line value: true/false, yes/no, on/off or 1/0 (any case)."""
+    value = {"true": True, "yes": True, "on": True, "1": True,
+             "false": False, "no": False, "off": False, "0": False}.get(text.strip().lower())
+    if value is None:
+        raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+    return value
 
 
 def settings_from_args(cls: type, args: argparse.Namespace, **overrides: Any):

@@ -21,9 +21,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-__all__ = ["CartPolePhysics", "NDCartPoleEnv", "BatchedNDCartPole", "ENV_ID"]
+from distillhub.families.cartpole import ENV_ID
 
-ENV_ID = "distillhub/NDCartPole-v0"
+__all__ = ["CartPolePhysics", "NDCartPoleEnv", "BatchedNDCartPole", "ENV_ID"]
 
 
 @dataclass(frozen=True)

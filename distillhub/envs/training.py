@@ -255,11 +255,5 @@ class AtariTrainEnv:
 
 
 def make_train_env(task, n_envs: int):
-    """The training environment of ``task`` (a :class:`distillhub.envs.tasks.Task`)."""
-    if task.family == "cartpole":
-        return CartPoleTrainEnv(task.env_kwargs["dims"], n_envs)
-    if task.family == "mujoco":
-        return MuJoCoTrainEnv(task.env_id, n_envs)
-    if task.family == "atari":
-        return AtariTrainEnv(task.env_id[: -len("NoFrameskip-v4")], n_envs)
-    raise DistillhubError(f"training on {task.env_id} is not supported")
+    """The training environment of ``task`` (a :class:`distillhub.envs.tasks.Task`), from its family."""
+    return task.impl.train_env(task, n_envs)

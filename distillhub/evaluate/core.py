@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import time
-import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +27,6 @@ from distillhub.evaluate.obsnorm import OBS_NORMS, ObsNorm, check_obs_norm
 from distillhub.evaluate.rollout import run_episodes
 from distillhub.evaluate.stats import summarize
 from distillhub.learners.distributions import Distribution, get_distribution
-from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import LearnerBatch
 from distillhub.limits import check_count
 
@@ -38,10 +36,6 @@ __all__ = [
 ]
 
 RANDOM_AGENT = "random-agent"
-ROW_FIELDS = (
-    "dataset", "distribution", "n_learners", "n_episodes", "seed",
-    "mean", "std", "iqm", "ci_low", "ci_high", "seconds", "device", "note",
-)
 
 
 @dataclass
@@ -97,15 +91,13 @@ def scoring_task(dataset: Dataset, env: str | Task | None = None) -> Task:
     if env is None:
         return own
     other = env if isinstance(env, Task) else task_for_env(env)
-    if other.env_id == own.env_id and (own.family != "cartpole" or other.env_kwargs == own.env_kwargs):
+    if other.env_id == own.env_id and other.label == own.label:  # N-D cart-pole's label says its dims
         return own  # the dataset's card decides the rest (e.g. the Atari pipeline)
     where = f"dataset `{dataset.name}` was distilled on {own.label}"
-    if own.family == other.family == "mujoco" and own.env_id.rpartition("-")[0] == other.env_id.rpartition("-")[0]:
-        sizes = (f"both observe {own.obs_dim} values" if other.obs_dim == own.obs_dim
-                 else f"{other.label} observes {other.obs_dim} values where {own.label} observes {own.obs_dim}")
+    version = own.impl.other_version(own, other)
+    if version:
         raise DistillhubError(
-            f"{where}; {other.label} is another version of that environment (gymnasium changed rewards, dynamics "
-            f"or observations between -v4 and -v5; {sizes}), so the dataset's learners cannot be scored there: "
+            f"{where}; {version}, so the dataset's learners cannot be scored there: "
             f"drop --env or distil a dataset on {other.label}"
         )
     raise DistillhubError(
@@ -197,23 +189,20 @@ def evaluate(
     what, size = cell_what(dataset, dist, n_learners, n_episodes), cell_size(dataset, task, n_learners, n_episodes, max_envs)
     per_chunk = size["chunk"]
     check_cell(task, what, **size)  # the counts alone, before sampling a spec per learner
-    if task.family == "mujoco":
+    if task.action_space == "continuous":
         return _evaluate_gaussian(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=dev,
                                   max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, on_step=on_step,
                                   size=size, what=what)
     start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
     check_cell(task, what, specs=specs, **size)  # the learners' own sizes (h = 10^9 is refused here)
-    if task.family != "atari" and any(s.family == "nature_cnn" for s in specs):
+    if task.impl.learner_arch == "mlp" and any(s.family == "nature_cnn" for s in specs):
         raise DistillhubError(f"`{dist.name}` samples nature_cnn learners (alpha_a, the Atari CNN); `{dataset.name}` is a "
                               f"{task.family} dataset, whose learners are MLPs: use an mlp(...) spec")
     scores, n_bad = [], 0
     for lo in range(0, n_learners, per_chunk):
         chunk = specs[lo : lo + per_chunk]
-        if task.family == "atari":
-            batch = _atari_batch(dataset, chunk, g_init, dev)
-        else:
-            batch = LearnerBatch.init(chunk, task.obs_dim, task.n_actions, g_init, device=dev)
+        batch = task.impl.learner_batch(dataset, chunk, g_init, dev)
         trained = dataset.train(batch)
         ok = finite_learners(trained)  # stack order, as the scores
         n_bad += int((~ok).sum())
@@ -247,24 +236,24 @@ def play_task(dataset: Dataset, pipeline: str | None = None) -> Task:
     own = dataset.task
     if pipeline in (None, "dataset"):
         return own
-    from distillhub.envs.atari import PIPELINES
-    from distillhub.envs.tasks import atari_task
+    from distillhub.families import families
 
-    if pipeline not in PIPELINES:
-        raise DistillhubError(f"--pipeline must be dataset, {' or '.join(PIPELINES)}; got `{pipeline}`")
-    if own.family != "atari":
+    known = sorted({p for fam in families() for p in fam.pipelines})
+    if pipeline not in known:
+        raise DistillhubError(f"--pipeline must be dataset, {' or '.join(known)}; got `{pipeline}`")
+    if pipeline not in own.impl.pipelines:
         raise DistillhubError(f"--pipeline {pipeline} is for Atari datasets; `{dataset.name}` is a {own.family} "
                               "dataset: drop --pipeline")
-    if own.env_kwargs.get("pipeline", "ale-vector") == pipeline:
+    if own.env_kwargs.get("pipeline", own.impl.pipelines[0]) == pipeline:
         return own
-    return atari_task(own.env_id.removesuffix("NoFrameskip-v4"), pipeline)
+    return own.impl.with_pipeline(own, pipeline)
 
 
 def play_dtype(precision: str, dataset: Dataset) -> torch.dtype:
     """The dtype ``dataset``'s learners play in for ``--precision``: float32, or bfloat16 on Atari."""
     if precision not in PRECISIONS:
         raise DistillhubError(f"--precision must be one of {', '.join(PRECISIONS)}, got `{precision}`")
-    if precision != "float32" and dataset.task.family != "atari":
+    if precision not in dataset.task.impl.precisions:
         raise DistillhubError(
             f"--precision {precision} is for Atari datasets (the Nature CNN, whose inference it speeds up); "
             f"`{dataset.name}` is a {dataset.task.family} dataset, whose small MLP learners play in float32: "
@@ -280,13 +269,13 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
                        max_steps: int | None, obs_norm: str | ObsNorm, warmup_steps: int, on_step=None,
                        size: dict | None = None, what: str = "this cell") -> CellResult:
     """Continuous control: Gaussian learners (MLP mean + state-independent log-std), actions sampled
-    from Normal(mean, exp(log_std)) and clipped to the action bounds. The observation statistics come
-    from ``obs_norm`` (see :mod:`distillhub.evaluate.obsnorm`), computed after the learners are trained
+    from Normal(mean, exp(log_std)) and clipped to the action bounds. Where the family normalises
+    observations (MuJoCo), the statistics come from ``obs_norm`` (see :mod:`distillhub.evaluate.obsnorm`), computed after the learners are trained
     (the warm-up and fixed-point estimates play them) and frozen while they are scored."""
     from distillhub.evaluate.obsnorm import LearnerPlay, get_obs_norm
 
     task = dataset.task
-    method = get_obs_norm(obs_norm, dataset, warmup_steps=warmup_steps)
+    method = get_obs_norm(obs_norm, dataset, warmup_steps=warmup_steps) if task.impl.normalises_observations else None
     init_seed, episode_seed = cell_seeds(seed)
     g_init = torch.Generator().manual_seed(init_seed)
     g_ep = torch.Generator(device=device).manual_seed(episode_seed)
@@ -306,7 +295,7 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
 
     with torch.no_grad():
         play = LearnerPlay(task, batch.forward, gaussian, n_learners, seed, device, g_ep)
-        norm, note = method.norm(dataset, play)
+        norm, note = method.norm(dataset, play) if method is not None else (None, "")
         s = score_policies(batch.forward, task, n_learners, n_episodes, generator=g_ep, device=device,
                            max_steps=max_steps, sample=gaussian, norm=norm, on_step=on_step)
     ok = finite_learners(batch) & bool(torch.isfinite(std).all())  # one shared std: all or none
@@ -315,22 +304,6 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
     note = "; ".join(n for n in (note, nonfinite_note(scores, int((~ok).sum()))) if n)
     return CellResult(dataset.name, dist.name, n_learners, n_episodes, seed, scores,
                       time.perf_counter() - start, str(device), [str(x) for x in specs], note)
-
-
-def _atari_batch(dataset: Dataset, specs, generator: torch.Generator, device):
-    from distillhub.learners.cnn import CNNBatch, encoder_keys
-
-    level = int(dataset.card.meta["encoder"].get("level") or 0)
-    if any(s.family != "nature_cnn" and (s.L != 2 or s.h != 64 or s.act != "tanh") for s in specs):
-        raise DistillhubError("on Atari the learner is alpha_a (the Nature CNN): use lambda, ortho-1, xe or xe-1, "
-                              "or a variant such as `nature_cnn(act=elu,init=kaiming)`")
-    if len({s.act for s in specs if s.family == "nature_cnn"} | ({"relu"} if any(s.family == "mlp" for s in specs) else set())) > 1:
-        raise DistillhubError("these Atari learners mix activations; evaluate one activation per cell")
-    missing = [k for k in encoder_keys(level) if k not in dataset.extras]
-    if missing:
-        raise DistillhubError(f"dataset `{dataset.name}` has encoder level {level} but lacks tensor(s) {', '.join(missing)}")
-    enc = {k: dataset.extras[k] for k in encoder_keys(level)}
-    return CNNBatch.init(list(specs), dataset.task.n_actions, generator, level=level, encoder=enc, device=device)
 
 
 def evaluate_random(
@@ -354,22 +327,10 @@ def evaluate_random(
     def uniform(obs: torch.Tensor) -> torch.Tensor:
         return obs.new_zeros(*obs.shape[:2], task.n_actions)
 
-    extra = {}
-    if task.family == "mujoco":
-        import gymnasium as gym
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            space = gym.make(task.env_id).action_space
-        low, high = (torch.as_tensor(b, dtype=torch.float32, device=dev) for b in (space.low, space.high))
-        extra["sample"] = lambda z, g: low + (high - low) * torch.rand(z.shape, generator=g, device=z.device)
+    sample = task.impl.random_sample(task, dev)
+    extra = {"sample": sample} if sample is not None else {}
     s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev, max_steps=max_steps, **extra)
     return CellResult(
         dataset_name or task.name, RANDOM_AGENT, n_agents, n_episodes, seed,
         s.cpu().double().numpy(), time.perf_counter() - start, str(dev), [], "uniform random actions",
     )
-
-
-def learner_specs(dist: str, n: int, seed: int) -> Sequence[LearnerSpec]:
-    """The specs a cell with this distribution and seed samples (for inspection)."""
-    return get_distribution(dist).sample(n, torch.Generator().manual_seed(cell_seeds(seed)[0]))

@@ -66,19 +66,8 @@ def cell_bytes(task: Task, *, n_learners: int, n_episodes: int, k: int, specs: S
     c = n_learners if chunk is None else min(n_learners, chunk)
     params = width = act = 0
     if specs:
-        if task.family == "atari":
-            params, act = _cnn_params(level, a), _CNN_ACTIVATIONS + a
-        else:
-            shapes = {(s.L, s.h) for s in specs}
-            params = max(_mlp_params(L, h, d, a) for L, h in shapes)
-            width = max(h for L, h in shapes if L > 0) if any(L > 0 for L, _ in shapes) else 0
-            act = max(L * h for L, h in shapes) + a
-    if task.family == "atari":
-        slot = _ATARI_SLOT + 4 * (3 * _CNN_ACTIVATIONS + 8 * a) * bool(specs)
-    elif task.family == "mujoco":
-        slot = _MUJOCO_SLOT + _MUJOCO_PER_OBS * d + 4 * (3 * width + 8 * a)
-    else:  # batched torch cart-pole: float64 state and its temporaries, float32 observation
-        slot = 8 * 8 * d + 4 * (3 * width + 8 * a + 4 * d) + 64
+        params, width, act = task.impl.learner_cost(task, specs, level)
+    slot = task.impl.slot_bytes(task, width, bool(specs))
     return (n_learners * BOOKKEEPING_BYTES + c * (20.0 * params + 12.0 * k * act) + float(c) * n_episodes * slot
             + 12.0 * k * (d + a))
 
@@ -90,7 +79,8 @@ def check_cell(task: Task, what: str, **kwargs) -> None:
 
 def cell_size(dataset, task: Task, n_learners: int, n_episodes: int, max_envs: int) -> dict:
     """The :func:`cell_bytes` arguments of the evaluator's cell (learners at a time as it chunks them)."""
-    chunk = n_learners if task.family == "mujoco" else max(1, max_envs // n_episodes)
+    # continuous control plays every learner at once (one shared observation normaliser per cell)
+    chunk = n_learners if task.action_space == "continuous" else max(1, max_envs // n_episodes)
     level = (dataset.card.meta.get("encoder") or {}).get("level") or 0
     return {"n_learners": n_learners, "n_episodes": n_episodes, "k": dataset.k, "chunk": chunk, "level": int(level)}
 

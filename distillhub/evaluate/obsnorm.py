@@ -306,7 +306,7 @@ def check_obs_norm(value: str | dict | ObsNorm, dataset) -> None:
     """Refuse an observation normalisation a dataset cannot take, before anything runs: one other than
     ``auto`` on a dataset without continuous observations to normalise, or ``auto`` on a MuJoCo dataset
     that ships no statistics."""
-    if dataset.task.family != "mujoco":
+    if not dataset.task.impl.normalises_observations:
         if value != "auto":
             name = value if isinstance(value, str) else getattr(value, "name", value)
             raise DistillhubError(f"--obs-norm {name} is for MuJoCo datasets (normalised observations); "

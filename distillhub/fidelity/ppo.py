@@ -108,10 +108,10 @@ class PolicyResult:
 
 def check_trainable(task: Task) -> None:
     """Refuse, in one line, a task this trainer has no PPO for."""
-    if task.family != "cartpole":
+    if not task.impl.batched_ppo:
         raise UnsupportedTaskError(
             f"{task.label} is a{'n' if task.family[0] in 'aeiou' else ''} {task.family} task: ground truth by batched "
-            "PPO is implemented for N-D cart-pole only (Atari and MuJoCo PPO runs one policy at a time; see "
+            "PPO is implemented for N-D cart-pole only (other families' PPO runs one policy at a time; see "
             "`distillhub rl`), so this study cannot rank its architectures by RL"
         )
 

@@ -20,7 +20,8 @@ import torch
 
 from distillhub.card import parse_card
 from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset, file_problem, sha256_file
-from distillhub.envs.tasks import ATARI_ACTIONS, MUJOCO_V4, Task, atari_task, cartpole_task, mujoco_task, parse_task
+from distillhub.envs.tasks import ATARI_ACTIONS, MUJOCO_V4, Task, parse_task
+from distillhub.families import get_family
 from distillhub.errors import (
     DatasetNotFoundError,
     DistillhubError,
@@ -150,31 +151,16 @@ def _game_from_path(path: str | None) -> str | None:
     return None
 
 
-def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None) -> Task:
+def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None, families=None) -> Task:
+    """The task whose family recognises the shapes of an authors' file's tensors."""
+    from distillhub.families import families as all_families
+
     where = f"{path}: cannot infer the task from x {list(x.shape)} and y {list(y.shape)}"
-    if x.dim() == 2 and y.dim() == 2 and x.shape[1] % 4 == 0 and y.shape[1] == x.shape[1] // 2 and x.shape[1] > 0:
-        return cartpole_task(x.shape[1] // 4)
-    if x.dim() == 4 and tuple(x.shape[1:]) == (4, 84, 84) and y.dim() == 2:
-        games = [g for g, n in ATARI_ACTIONS.items() if n == y.shape[1]]
-        # the authors made their datasets with gymnasium's AtariPreprocessing + FrameStackObservation
-        if hint in games:
-            return atari_task(hint, "gymnasium")
-        if len(games) == 1:
-            return atari_task(games[0], "gymnasium")
-        raise InvalidDatasetError(f"{where}: {y.shape[1]} actions fit {', '.join(games) or 'no known game'}; "
-                                  "pass the task explicitly (--task spaceinvaders)", field="y")
+    for fam in families or all_families():
+        task = fam.infer_legacy_task(x, y, hint, where)
+        if task is not None:
+            return task
     raise InvalidDatasetError(f"{where}; pass it explicitly (--task cartpole-3d)", field="x")
-
-
-def _infer_mujoco(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None) -> Task:
-    envs = [e for e, (o, a) in MUJOCO_V4.items() if x.dim() == 2 and y.dim() == 2 and (o, a) == (x.shape[1], y.shape[1])]
-    if hint in envs:
-        return mujoco_task(hint)
-    if len(envs) == 1:
-        return mujoco_task(envs[0])
-    raise InvalidDatasetError(
-        f"{path}: x {list(x.shape)} and y_mean {list(y.shape)} fit {', '.join(envs) or 'no known MuJoCo -v4 environment'}; "
-        "pass the task explicitly (--task walker2d)", field="x")
 
 
 # upstream encoder keys -> distillhub's: conv i of the Nature CNN is upstream key 2i (or convs.2i)
@@ -235,8 +221,7 @@ def import_legacy(
         x, y = raw["distiller.x"].float(), raw["distiller.y_mean"].float()
         lr = raw["distiller.inner_lr"].float().reshape(())
         extras["y_logstd"] = raw["distiller.y_logstd"].float().reshape(1, -1).contiguous()
-        task = task or _infer_mujoco(x, y, path, hint)
-        family = "mujoco"
+        task = task or get_family("mujoco").infer_legacy_task(x, y, hint, str(path))  # the MuJoCo checkpoint format
     else:
         missing = [key for key in ("x", "y", "inner_lr") if key not in raw]
         if missing:
@@ -247,10 +232,9 @@ def import_legacy(
             )
         _check_instances(path, raw, "x", "y", "inner_lr", task)
         x, y, lr = raw["x"].float(), raw["y"].float(), raw["inner_lr"].float().reshape(())
-        task = task or _infer_task(x, y, path, hint)
-        family = "atari" if len(task.obs_shape) == 3 else "cartpole"
-        if family == "atari":  # the authors' frames came from gymnasium's AtariPreprocessing pipeline
-            task = atari_task(task.env_id[: -len("NoFrameskip-v4")], "gymnasium")
+        task = task or _infer_task(x, y, path, hint, [get_family("cartpole"), get_family("atari")])
+        if "gymnasium" in task.impl.pipelines:  # the authors' frames came from gymnasium's AtariPreprocessing
+            task = task.impl.with_pipeline(task, "gymnasium")
     if k is not None and k != x.shape[0]:
         raise InvalidDatasetError(f"{path}: you said k = {k} but `x` holds {x.shape[0]} instances", field="k")
     url = source_url or (upstream or {}).get("url")
@@ -258,7 +242,7 @@ def import_legacy(
     sources = [{"role": "distiller", "path": upstream["path"] if upstream else path.name, "url": url, "sha256": digest}]
     level = 0
     if encoder is not None:
-        if family != "atari":
+        if not task.impl.max_encoder_level:
             raise InvalidDatasetError(f"{path}: an encoder file only goes with an Atari dataset", field="encoder")
         enc_path = Path(encoder)
         enc = _encoder_tensors(safe_torch_load(enc_path), enc_path)
@@ -281,21 +265,21 @@ def import_legacy(
         "sources": sources,
         "converted_by": "distillhub import",
     }
-    if family == "mujoco":
-        provenance["obs_normalization"] = "not saved upstream: estimate it by a warm-up before scoring"
+    card = task.impl.legacy_card()
+    provenance.update(card["provenance"])
     suffix = f"-l{level}" if level else ""
     ds = Dataset.from_tensors(
         x, y, lr, task,
         name=name or (f"rl2sl/{task.name}-k{k_}{suffix}" if upstream else f"{path.stem}"),
         provenance=provenance,
         description="Published by the authors of 'Distilling Reinforcement Learning into Single-Batch Datasets' (ECAI 2025).",
-        tags=[task.name, family, "rl2sl", "paper"],
-        learner_spec="nature-cnn (alpha_a)" if family == "atari" else None,
-        distribution={"atari": "alpha_a", "mujoco": "lambda-gaussian"}.get(family, "lambda"),
+        tags=[task.name, task.family, "rl2sl", "paper"],
+        learner_spec=card["learner_spec"],
+        distribution=card["distribution"],
         extras=extras,
     )
     if level:
-        ds.card.meta["encoder"] = {"level": level, "architecture": "nature-cnn (alpha_a)", "frozen_at_evaluation": True}
+        ds.card.meta["encoder"] = task.impl.encoder_block(level)
     return ds
 
 
