@@ -1,4 +1,4 @@
-"""The dataset artifact (SPEC section 7): tensors + card in a folder; load, save, validate, train.
+"""The dataset artifact (docs/protocol.md#the-dataset-artifact): tensors + card in a folder; load, save, validate, train.
 
 A dataset folder holds ``dataset.safetensors`` (``x``, ``y``, ``inner_lr`` and optional extras)
 and ``README.md`` (the card). Loading never executes code.
@@ -261,7 +261,7 @@ class Dataset:
     # ------------------------------------------------------------------ training
     def train(self, learners):
         """Every learner of the batch (``LearnerBatch`` or ``CNNBatch``) after one SGD step on this
-        dataset (SPEC section 4)."""
+        dataset (docs/protocol.md#inner-training)."""
         dev = learners.params[0].device if hasattr(learners, "level") else learners.stacks[0].params[0].device
         return learners.trained(self.x.to(dev), self.y.to(dev), self.inner_lr.to(dev))
 

@@ -77,7 +77,7 @@ class _Common:
 
 @dataclass
 class PPMOSettings(_Common):
-    """PPMO distillation (SPEC section 6, the paper's Algorithms 1 and 2) on any task family."""
+    """PPMO distillation (docs/protocol.md#ppmo, the paper's Algorithms 1 and 2) on any task family."""
 
     k: int = 0
     """Dataset instances (0: the task's k_min, e.g. N + 1 on N-D cart-pole, 4 on Pong)."""

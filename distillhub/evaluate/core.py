@@ -1,4 +1,4 @@
-"""The evaluator (SPEC section 5): sample learners, train them one step, score them in batch."""
+"""The evaluator (docs/protocol.md#evaluation): sample learners, train them one step, score them in batch."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Where a MuJoCo cell's observation statistics come from (SPEC section 2).
+"""Where a MuJoCo cell's observation statistics come from (docs/protocol.md#environments).
 
 A continuous-control dataset is distilled with a running mean/variance normaliser, and its ``x`` lives
 in that normalised space, so its learners only act well on observations normalised the same way. Each
