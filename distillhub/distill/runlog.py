@@ -68,18 +68,17 @@ def write_curves(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def plot_curves(path: Path, rows: list[dict[str, Any]], *, x: str, title: str) -> None:
-    """Training return, periodic evaluation score, losses and inner lr against ``x``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Training return, periodic evaluation score, losses and inner lr against ``x``. Drawn on a
+    ``Figure`` with the Agg canvas, so no pyplot state or matplotlib backend changes."""
+    from matplotlib.figure import Figure
 
     if not rows:
         return
     panels = [("train_return", "eval_score"), ("pg_loss",), ("v_loss",), ("inner_lr", "entropy")]
     panels = [[k for k in p if any(k in r for r in rows)] for p in panels]
     panels = [p for p in panels if p]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.3 * len(panels)), sharex=True)
+    fig = Figure(figsize=(8, 2.3 * len(panels)))
+    axes = fig.subplots(len(panels), 1, sharex=True)
     axes = [axes] if len(panels) == 1 else list(axes)
     for ax, keys in zip(axes, panels):
         for k in keys:
@@ -93,7 +92,6 @@ def plot_curves(path: Path, rows: list[dict[str, Any]], *, x: str, title: str) -
     axes[-1].set_xlabel(x)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def hardware() -> str:
