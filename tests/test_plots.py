@@ -249,7 +249,7 @@ def hub(tmp_path, monkeypatch):
 
 
 def test_push_writes_the_preview_and_pull_brings_it_back(hub, tmp_path):
-    from distillhub.registry.hub import pull, push
+    from distillhub.registry.ops import pull, push
 
     bundled = ROOT / "distillhub/data/cartpole-2d-k3"
     bare = tmp_path / "bare"  # no preview and no link: push draws one and the card gets the link
@@ -273,7 +273,7 @@ def test_push_writes_the_preview_and_pull_brings_it_back(hub, tmp_path):
 
 
 def test_pull_of_a_card_whose_repo_lacks_the_preview_still_works(hub):
-    from distillhub.registry.hub import pull
+    from distillhub.registry.ops import pull
 
     bundled = ROOT / "distillhub/data/cartpole-2d-k3"
     rev = hub.commit_files("t/no-png", {f: (bundled / f).read_bytes() for f in ("dataset.safetensors", "README.md")})

@@ -12,9 +12,9 @@ from distillhub.card import parse_card, render_card
 from distillhub.dataset import sha256_file
 from distillhub.errors import ChecksumError, DatasetNotFoundError, InvalidDatasetError, SourceUnavailableError
 from distillhub.registry import bundled_path, load_dataset
-from distillhub.registry.hub import list_datasets, pull, remove, search, show, verify
 from distillhub.registry.index import index_dir, load_index, read_index_card, resolve
 from distillhub.registry.legacy import known_upstream
+from distillhub.registry.ops import list_datasets, pull, remove, search, show, verify
 from distillhub.registry.sources import mirror_path
 
 try:
@@ -82,6 +82,18 @@ def test_unqualified_names_resolve_ours_first():
     assert resolve("centipede-k10").name == "rl2sl/centipede-k10"
     with pytest.raises(DatasetNotFoundError, match="did you mean `centipede-k10`"):
         resolve("centipede-k01")
+
+
+def test_mistyped_namespaced_names_get_a_did_you_mean():
+    """`rl2sl/...` is a name, not a path: the suggestion must not give way to "no such file or folder"."""
+    for typo, meant in [("rl2sl/centipede-k1O", "rl2sl/centipede-k10"), ("distillhub/cartpole-2d-k33", None)]:
+        with pytest.raises(DatasetNotFoundError, match="did you mean") as info:
+            load_dataset(typo)
+        assert meant is None or f"did you mean `{meant}`" in str(info.value)
+    with pytest.raises(DatasetNotFoundError, match="no such file or folder"):
+        load_dataset("some/folder/centipede-k10")  # a path still reads as one
+    proc = _cli("eval", "rl2sl/centipede-k1O", "--agents", "2", "--episodes", "1", "--no-progress", check=False)
+    assert proc.returncode == 2 and "did you mean `rl2sl/centipede-k10`" in proc.stderr, proc.stderr
 
 
 def test_malformed_card_names_the_field(tmp_path):

@@ -13,7 +13,7 @@ import pytest
 from distillhub.card import parse_card, render_card
 from distillhub.dataset import sha256_file
 from distillhub.errors import SourceUnavailableError
-from distillhub.registry.hub import pull
+from distillhub.registry.ops import pull
 
 try:
     from clitools import run_cli as _cli
@@ -31,10 +31,14 @@ BUNDLED = ROOT / "distillhub/data/cartpole-2d-k3"
 
 @pytest.fixture
 def hf_env(tmp_path, monkeypatch):
+    """huggingface_hub's settings for the CLI's subprocesses, and its cache (read at import into
+    ``huggingface_hub.constants``) in ``tmp_path`` for this process too: hf sources fill that cache."""
+    constants = pytest.importorskip("huggingface_hub.constants")
     env = {"HF_TOKEN": "test-token", "HF_XET_CACHE": str(tmp_path / "xet"), "HF_XET_TELEMETRY_ENABLED": "0",
            "HF_HUB_DISABLE_TELEMETRY": "1", "HF_HOME": str(tmp_path / "hf-home")}
     for k, v in env.items():
         monkeypatch.setenv(k, v)
+    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "hf-home/hub"))
     return env
 
 

@@ -1,16 +1,22 @@
-"""Finding datasets: bundled names, artifact folders, and the authors' legacy files."""
+"""Finding datasets: bundled names, artifact folders, and the authors' legacy files.
+
+``distillhub.dataset`` and the legacy importer (both import torch) are imported inside
+:func:`load_dataset`, so that importing the registry imports neither.
+"""
 
 from __future__ import annotations
 
 import os
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from distillhub.dataset import Dataset, file_problem
 from distillhub.errors import DatasetNotFoundError, did_you_mean
-from distillhub.registry.legacy import LEGACY_SUFFIXES, import_legacy
 
-__all__ = ["load_dataset", "bundled_names", "bundled_path", "NAMESPACE"]
+if TYPE_CHECKING:
+    from distillhub.dataset import Dataset
+
+__all__ = ["NAMESPACE", "bundled_names", "bundled_path", "load_dataset"]
 
 NAMESPACE = "distillhub"
 
@@ -28,6 +34,7 @@ def bundled_names() -> list[str]:
 
 
 def bundled_path(name: str) -> Path | None:
+    """The package's folder of a bundled dataset (``cartpole-2d-k3``, ``distillhub/cartpole-2d-k3@1.0.0``), or None."""
     short = name.split("@", 1)[0]
     if short.startswith(NAMESPACE + "/"):
         short = short[len(NAMESPACE) + 1 :]
@@ -40,6 +47,9 @@ def load_dataset(name_or_path: str | os.PathLike, *, mirror: str | os.PathLike |
     """Load a dataset from a bundled name (``cartpole-2d-k3``), a registered name (pulled into the
     cache on first use), ``hf://org/repo@rev``, an artifact folder, or an authors' legacy ``.pt``
     file (converted in memory, safely)."""
+    from distillhub.dataset import Dataset, file_problem
+    from distillhub.registry.legacy import LEGACY_SUFFIXES, import_legacy
+
     text = str(name_or_path)
     path = Path(text).expanduser()
     if path.is_dir():
@@ -58,25 +68,19 @@ def load_dataset(name_or_path: str | os.PathLike, *, mirror: str | os.PathLike |
     bundled = bundled_path(text)
     if bundled is not None:
         return Dataset.load(bundled)
+    from distillhub.registry.index import NAMESPACES, load_index, parse_ref
+    from distillhub.registry.ops import pull
+
     if text.startswith("hf://"):
-        from distillhub.registry.hub import pull
-
         return pull(text, mirror=mirror, progress=progress)
-    from distillhub.registry.index import load_index, parse_ref, resolve
-
     index = load_index()
     ref, _ = parse_ref(text)
-    if ref in index or any(f"{ns}/{ref}" in index for ns in ("distillhub", "rl2sl")):
-        from distillhub.registry.hub import pull
-
-        resolve(ref, index)
+    if ref in index or any(f"{ns}/{ref}" in index for ns in NAMESPACES):
         return pull(text, mirror=mirror, progress=progress)  # a cached entry is used without any network
-    looks_like_path = os.sep in text and not text.startswith(NAMESPACE + "/") or text.endswith(LEGACY_SUFFIXES)
-    if looks_like_path:
+    namespaced = text.startswith(tuple(f"{ns}/" for ns in NAMESPACES))  # `rl2sl/centipede-k1O` is a name, not a path
+    if (os.sep in text and not namespaced) or text.endswith(LEGACY_SUFFIXES):
         raise DatasetNotFoundError(f"no such file or folder: {text}", name=text)
-    from distillhub.registry.index import load_index
-
-    names = bundled_names() + sorted(load_index())
+    names = bundled_names() + sorted(index)
     raise DatasetNotFoundError(
         f"unknown dataset `{text}`{did_you_mean(text, names)}; `distillhub list` shows the registered ones "
         "(or pass an artifact folder or a .pt file)",

@@ -1,9 +1,10 @@
 """The index: one card per registered dataset in ``cards/<namespace>/<name>.md``.
 
 An index card is a dataset card (same schema as an artifact's README.md) plus a ``source``
-mapping saying where the bytes live and their sha256. Names are namespaced: ``distillhub/...``
-for the project's own datasets, ``rl2sl/...`` for the paper authors'. An unqualified name
-resolves to ours first, then to the paper's.
+mapping saying where the bytes live and their sha256; its ``kind`` picks the class that reads it
+(``distillhub.registry.sources.SOURCES``), which also checks the mapping's other fields.
+Names are namespaced: ``distillhub/...`` for the project's own datasets, ``rl2sl/...`` for the
+paper authors'. An unqualified name resolves to ours first, then to the paper's.
 """
 
 from __future__ import annotations
@@ -18,13 +19,12 @@ from typing import Any
 
 from distillhub.card import Card, parse_card, validate_card
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, did_you_mean
+from distillhub.registry.sources import SOURCES
 
-__all__ = ["IndexEntry", "index_dir", "load_index", "resolve", "parse_ref", "NAMESPACES", "SOURCE_KINDS"]
+__all__ = ["NAMESPACES", "IndexEntry", "index_dir", "load_index", "parse_ref", "resolve"]
 
 NAMESPACES = ("distillhub", "rl2sl")  # resolution order of unqualified names
-SOURCE_KINDS = ("bundled", "folder", "https", "hf", "legacy")
 _SHA = re.compile(r"^[0-9a-f]{64}$")
-_REV = re.compile(r"^[0-9a-f]{40}$")
 
 
 @dataclass(frozen=True)
@@ -60,30 +60,14 @@ def index_dir() -> Path:
 
 
 def validate_source(src: Any, where: str) -> None:
+    """Check a card's ``source`` mapping: a registered ``kind``, and the fields that kind needs."""
     if not isinstance(src, dict):
         raise InvalidDatasetError(f"{where}: field `source` must be a mapping", field="source")
     kind = src.get("kind")
-    if kind not in SOURCE_KINDS:
-        raise InvalidDatasetError(f"{where}: field `source.kind` must be one of {', '.join(SOURCE_KINDS)}, got {kind!r}",
+    if kind not in SOURCES:
+        raise InvalidDatasetError(f"{where}: field `source.kind` must be one of {', '.join(SOURCES)}, got {kind!r}",
                                   field="source.kind")
-    need = {"bundled": ["path"], "folder": ["path"], "https": ["files"], "hf": ["repo", "revision"], "legacy": ["files"]}[kind]
-    for key in need:
-        if key not in src:
-            raise InvalidDatasetError(f"{where}: missing required field `source.{key}`", field=f"source.{key}")
-    if kind == "hf" and not _REV.match(str(src["revision"])):
-        raise InvalidDatasetError(f"{where}: field `source.revision` must pin a 40-hex commit", field="source.revision")
-    for i, f in enumerate(src.get("files") or []):
-        for key in ("role", "url", "sha256"):
-            if key not in f:
-                raise InvalidDatasetError(f"{where}: missing required field `source.files[{i}].{key}`",
-                                          field=f"source.files[{i}].{key}")
-        if not _SHA.match(str(f["sha256"])):
-            raise InvalidDatasetError(f"{where}: field `source.files[{i}].sha256` is not a sha256 hex digest",
-                                      field=f"source.files[{i}].sha256")
-        size = f.get("bytes")
-        if size is not None and (not isinstance(size, int) or isinstance(size, bool) or size < 0):
-            raise InvalidDatasetError(f"{where}: field `source.files[{i}].bytes` must be the file's size in bytes, "
-                                      f"got {size!r}", field=f"source.files[{i}].bytes")
+    SOURCES[kind].check_card(src, where)
 
 
 def read_index_card(path: Path, root: Path | None = None) -> IndexEntry:

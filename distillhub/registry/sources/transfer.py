@@ -1,16 +1,14 @@
-"""Where bytes come from: bundled data, local folders, ``https://`` URLs (or a mirror of them),
-and Hugging Face dataset repositories through huggingface_hub's own download functions.
+"""Moving bytes: local copies, ``https://`` downloads (or a mirror's copy of them), the offline switch.
 
-Every fetch verifies a sha256 while it writes; a mismatch or an interrupted transfer removes
-the partial file and raises.
+Every transfer verifies a sha256 while it writes; a mismatch or an interrupted transfer removes the
+partial file and raises. ``distillhub.dataset`` (which imports torch) is imported inside the
+function that needs it, so that importing the registry does not import torch.
 """
 
 from __future__ import annotations
 
 import hashlib
-import logging
 import os
-import shutil
 import time
 import urllib.error
 import urllib.parse
@@ -19,11 +17,9 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from distillhub.dataset import file_problem
 from distillhub.errors import ChecksumError, DatasetNotFoundError, DistillhubError, SourceUnavailableError
 
-__all__ = ["copy_verified", "download_timeout", "fetch_url", "hf_download", "mirror_dir", "mirror_path", "offline",
-           "parse_hf", "size_limit"]
+__all__ = ["copy_verified", "download_timeout", "fetch_url", "mirror_dir", "mirror_path", "offline", "size_limit"]
 
 CHUNK = 1 << 16
 SIZE_MARGIN = 1 << 16  # bytes accepted beyond a card's recorded size before a download is cut off
@@ -31,10 +27,12 @@ DEFAULT_DOWNLOAD_TIMEOUT = 600.0  # seconds for one file, all told
 
 
 def offline() -> bool:
+    """Whether ``HF_HUB_OFFLINE`` or ``DISTILLHUB_OFFLINE`` is set now (huggingface_hub reads its own once, at import)."""
     return any(os.environ.get(v, "").lower() in ("1", "true", "yes", "on") for v in ("HF_HUB_OFFLINE", "DISTILLHUB_OFFLINE"))
 
 
 def mirror_dir(mirror: str | os.PathLike | None = None) -> Path | None:
+    """The mirror folder given (``--mirror``) or named by ``DISTILLHUB_MIRROR``, or None."""
     value = mirror or os.environ.get("DISTILLHUB_MIRROR")
     if not value:
         return None
@@ -82,6 +80,8 @@ def copy_verified(src: Path, dest: Path, sha256: str | None, *, label: str | Non
                   size: int | None = None) -> Path:
     """Copy ``src`` to ``dest`` verifying ``sha256``; refuse a source that is not a regular file (a FIFO
     would block, ``/dev/zero`` never ends) or that is larger than the recorded ``size`` allows."""
+    from distillhub.dataset import file_problem
+
     label = label or str(src)
     problem = file_problem(src)
     if problem is not None:
@@ -187,60 +187,3 @@ def _stream(resp, url: str, dest: Path, *, total: int | None, limit: int | None,
         dest.unlink(missing_ok=True)
         raise
     return got, h.hexdigest()
-
-
-def parse_hf(ref: str) -> tuple[str, str | None]:
-    """``hf://org/repo[@rev]`` -> (``org/repo``, rev)."""
-    body = ref[len("hf://"):]
-    repo, _, rev = body.partition("@")
-    if repo.count("/") != 1 or not all(repo.split("/")):
-        raise DistillhubError(f"malformed Hugging Face reference `{ref}`: expected hf://org/repo or hf://org/repo@revision")
-    return repo, rev or None
-
-
-def _hf_error(exc: Exception, repo: str, revision: str | None, filename: str) -> Exception:
-    from huggingface_hub import errors as hf_errors
-
-    if isinstance(exc, hf_errors.RepositoryNotFoundError):
-        return DatasetNotFoundError(f"Hugging Face dataset repo {repo} not found (or not accessible)", name=repo)
-    if isinstance(exc, hf_errors.RevisionNotFoundError):
-        return DatasetNotFoundError(f"revision {revision} not found in hf://{repo}", name=f"{repo}@{revision}")
-    if isinstance(exc, hf_errors.LocalEntryNotFoundError):  # a subclass of EntryNotFoundError: test it first
-        return SourceUnavailableError(f"could not reach the Hugging Face Hub ({hf_endpoint() or 'huggingface.co'}) for "
-                                      f"hf://{repo}@{revision or 'main'}/{filename}: the server is down, unreachable or "
-                                      "failing, and the file is not cached")
-    if isinstance(exc, hf_errors.EntryNotFoundError):
-        return DatasetNotFoundError(f"hf://{repo}@{revision or 'main'} has no file {filename}", name=repo)
-    if isinstance(exc, hf_errors.HfHubHTTPError):
-        return SourceUnavailableError(f"the Hugging Face Hub refused hf://{repo}: {str(exc).splitlines()[0][:200]}")
-    return SourceUnavailableError(f"cannot reach the Hugging Face Hub for hf://{repo}: {exc.__class__.__name__}")
-
-
-def hf_endpoint() -> str | None:
-    return os.environ.get("HF_ENDPOINT") or None
-
-
-def hf_download(repo: str, filename: str, dest: Path, sha256: str | None, *, revision: str | None,
-                progress: bool = True) -> tuple[Path, str | None]:
-    """Fetch one file of a dataset repo with ``huggingface_hub.hf_hub_download``; returns (path, commit)."""
-    try:
-        from huggingface_hub import hf_hub_download
-    except ImportError:
-        raise DistillhubError('hf:// sources need huggingface_hub: pip install "distillhub[hub]"') from None
-    if offline():
-        raise SourceUnavailableError(f"offline (HF_HUB_OFFLINE is set) and hf://{repo}@{revision or 'main'} is not cached")
-    cache = dest.parent / ".hf-cache"
-    hf_logger = logging.getLogger("huggingface_hub")  # its "Retrying in 8s" lines would break the one-line error
-    level = hf_logger.level
-    hf_logger.setLevel(logging.ERROR)
-    try:
-        local = hf_hub_download(repo_id=repo, filename=filename, repo_type="dataset", revision=revision,
-                                cache_dir=str(cache), endpoint=hf_endpoint())
-    except Exception as exc:  # noqa: BLE001 - every client failure becomes one clear line
-        raise _hf_error(exc, repo, revision, filename) from None
-    finally:
-        hf_logger.setLevel(level)
-    commit = Path(local).parent.name if Path(local).parent.parent.name == "snapshots" else None
-    copy_verified(Path(local), dest, sha256, label=f"hf://{repo}@{revision or 'main'}/{filename}")
-    shutil.rmtree(cache, ignore_errors=True)
-    return dest, commit

@@ -1,0 +1,261 @@
+"""Registry operations: list, search, show, pull, verify, rm, push (library first, CLI on top).
+
+Every name goes to its source (``distillhub.registry.sources``) and every operation asks the source
+the same questions, whatever its kind. pandas and ``distillhub.dataset`` (torch) are imported
+inside the functions that use them, so that importing this module imports neither.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from distillhub.card import parse_card
+from distillhub.errors import ChecksumError, DatasetNotFoundError, DistillhubError
+from distillhub.registry import cache
+from distillhub.registry.index import IndexEntry, load_index, parse_ref, resolve
+from distillhub.registry.sources import HfRepoSource, Source, mirror_dir, offline, source_for
+from distillhub.registry.sources.hf import hf_endpoint, hf_error, parse_hf
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from distillhub.dataset import Dataset
+
+__all__ = ["cached_path", "list_datasets", "open_source", "pull", "push", "remove", "search", "show", "verify"]
+
+
+def _lambda_score(meta: dict[str, Any]) -> str:
+    r = next((r for r in meta.get("results") or [] if r.get("distribution") == "lambda"), None)
+    return f"{r['mean']:.1f} ± {r['std']:.1f}" if r else ""
+
+
+def open_source(name: str, index: dict[str, IndexEntry] | None = None) -> tuple[Source, str | None]:
+    """The source of a registered name (``name@rev`` too) or of an ``hf://org/repo@rev`` reference,
+    and the revision the name pins (None: the index's, or for ``hf://`` the repo's current one)."""
+    if name.startswith("hf://"):
+        repo, rev = parse_hf(name)
+        return HfRepoSource(repo), rev
+    ref, rev = parse_ref(name)
+    return source_for(resolve(ref, index)), rev
+
+
+def cached_path(entry: IndexEntry, revision: str | None = None) -> Path | None:
+    """Where the dataset of ``entry`` (at ``revision``, default the index's) already lives, or None."""
+    return source_for(entry).cached(revision)
+
+
+def list_datasets(*, task: str | None = None, k: int | None = None, namespace: str | None = None,
+                  tag: str | None = None) -> pd.DataFrame:
+    """The index as a table, filtered by task name, k, namespace or tag."""
+    import pandas as pd
+
+    rows = []
+    for name, e in sorted(load_index().items()):
+        m = e.card.meta
+        if task and m["task"].get("name") != task:
+            continue
+        if k is not None and m["k"] != k:
+            continue
+        if namespace and name.split("/", 1)[0] != namespace:
+            continue
+        if tag and tag not in (m.get("tags") or []):
+            continue
+        rows.append({"name": name, "task": m["task"].get("name"), "k": m["k"], "encoder_level": m["encoder"].get("level", 0),
+                     "source": e.source["kind"], "cached": cached_path(e) is not None, "lambda": _lambda_score(m),
+                     "tags": ",".join(m.get("tags") or [])})
+    return pd.DataFrame(rows, columns=["name", "task", "k", "encoder_level", "source", "cached", "lambda", "tags"])
+
+
+def search(text: str) -> pd.DataFrame:
+    """Entries whose name, task, description or tags contain ``text`` (case-insensitive)."""
+    needle = text.lower()
+    hits = []
+    for name, e in load_index().items():
+        m = e.card.meta
+        hay = " ".join([name, str(m["task"].get("name")), str(m["task"].get("env_id")), m.get("description") or "",
+                        " ".join(m.get("tags") or [])]).lower()
+        if needle in hay:
+            hits.append(name)
+    full = list_datasets()
+    return full[full["name"].isin(hits)].reset_index(drop=True)
+
+
+def show(name: str) -> dict[str, Any]:
+    """The card of a registered dataset: ``{"meta", "body", "cached_path", "card_path"}``."""
+    ref, rev = parse_ref(name)
+    entry = resolve(ref)
+    source = source_for(entry)
+    source.check_revision(rev, name)
+    path = source.cached(rev)
+    return {"meta": entry.card.meta, "body": entry.card.body, "cached_path": str(path) if path else None,
+            "card_path": str(entry.path)}
+
+
+# ---------------------------------------------------------------------------------------------- pull
+def pull(name: str, *, mirror: str | os.PathLike | None = None, progress: bool = True, force: bool = False) -> Dataset:
+    """Resolve, download, verify, convert (legacy sources) and cache a dataset; return it loaded.
+
+    resolve -> cached? -> fetch -> verify -> install: a cached entry is used without touching the
+    network (unless ``force``), after a check against the index's pin; ``name@rev`` pins a version
+    (or an hf commit); ``hf://org/repo@rev`` pulls a repo that is not in the index.
+    """
+    from distillhub.dataset import Dataset
+
+    source, rev = open_source(name)
+    target = source.resolve(rev, name)
+    if not source.in_cache:  # bundled: read in place, with no lock, transfer or cache entry
+        return Dataset.load(_in_place(source, target.label))
+    with cache.entry_lock(source.key):  # concurrent pulls of one name take turns; the later ones find the entry
+        found = None if force else source.cached(target.revision)
+        if found is not None:
+            return _load_cached(found, target.sha256, target.label)
+        mirror_path = mirror_dir(mirror)
+        with cache.staging(source.key) as tmp:
+            cache.clean_stale_staging(source.key, held=True, keep=tmp)
+            art = tmp / "artifact"
+            art.mkdir()
+            target = source.fetch(target, art, scratch=tmp, mirror=mirror_path, progress=progress)
+            source.verify(target, art)
+            if target.revision is None:
+                raise DistillhubError(f"the {source.kind} source fetched {target.label} but named no revision to "
+                                      "cache it under; its fetch must return the revision it got")
+            record = {"name": target.name, "revision": target.revision, "source": source.kind,
+                      "pulled_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), **target.record}
+            dest = cache.install(art, cache.entry_dir(source.key, target.revision), record)
+        return Dataset.load(dest)
+
+
+def _in_place(source: Source, label: str) -> Path:
+    """The folder a source read in place (bundled) holds its artifact in; a broken installation is named."""
+    path = source.cached()
+    if path is None:
+        raise DatasetNotFoundError(f"{label} is bundled with distillhub, but its files are missing from this "
+                                   "installation; reinstall distillhub", name=label)
+    return path
+
+
+def _load_cached(dest: Path, pin: str | None, label: str) -> Dataset:
+    """A cached entry, checked against the index's pin: the entry's own card could have been rewritten with it."""
+    from distillhub.dataset import TENSORS_FILE, Dataset, file_problem, sha256_file
+
+    problem = file_problem(dest / TENSORS_FILE)
+    if problem is None and pin is not None:
+        actual = sha256_file(dest / TENSORS_FILE)
+        if actual != pin:
+            raise ChecksumError(str(dest / TENSORS_FILE), pin, actual, message=(
+                f"the cached copy of {label} ({dest / TENSORS_FILE}) has sha256 {actual}, but the index pins "
+                f"{pin}: it was changed after it was pulled; `distillhub pull --force {label}` fetches it again"))
+    return Dataset.load(dest)
+
+
+# ---------------------------------------------------------------------------------------------- verify / rm
+def verify(names: list[str] | None = None) -> pd.DataFrame:
+    """Re-hash cached datasets (all, or those named) against the index's pins (an entry's own card
+    for ``hf://`` repos outside the index). Staging folders left by killed pulls are removed first;
+    the result's ``attrs["stale_staging"]`` lists them."""
+    import pandas as pd
+
+    from distillhub.dataset import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
+
+    index = load_index()
+    stale = cache.clean_stale_staging()
+    entries = cache.cached_entries()
+    rows = []
+    if names:
+        wanted = []
+        for n in names:
+            ref, rev = parse_ref(n)
+            e = resolve(ref, index)
+            source = source_for(e)
+            source.check_revision(rev, n)
+            if not source.in_cache:  # bundled datasets live in the package, not the cache: verify in place
+                p = _in_place(source, e.name)
+                digest = sha256_file(p / TENSORS_FILE)
+                rows.append({"name": e.name, "revision": e.version, "ok": digest == e.card.meta["sha256"],
+                             "expected": e.card.meta["sha256"], "actual": digest, "path": str(p)})
+                continue
+            hits = [p for p in entries if p.parent == cache.entry_dir(e.name, rev or e.revision).parent
+                    and (rev is None or p.name == cache.entry_dir(e.name, rev).name)]
+            if not hits:
+                raise DatasetNotFoundError(f"{e.name} is not cached; `distillhub pull {e.name}` first", name=n)
+            wanted += hits
+        entries = wanted
+    for p in entries:
+        name = f"{p.parent.parent.name}/{p.parent.name}"  # from the path: the entry's own record could be edited
+        idx = index.get(name)
+        expected: str | None = None
+        actual: str | None = None
+        ok = False
+        problem = file_problem(p / TENSORS_FILE)
+        try:
+            if problem is not None:
+                raise DistillhubError(f"{TENSORS_FILE} {problem}")
+            if idx is not None:
+                expected = idx.card.meta["sha256"]
+            else:
+                card = parse_card((p / CARD_FILE).read_text(encoding="utf-8"), source=str(p / CARD_FILE))
+                expected = card.meta.get("sha256")
+            actual = sha256_file(p / TENSORS_FILE)
+            ok = expected == actual
+        except (DistillhubError, OSError, UnicodeDecodeError) as exc:
+            actual = f"unreadable: {exc}"
+        rows.append({"name": idx.name if idx is not None else cache.read_meta(p).get("name", name), "revision": p.name,
+                     "ok": ok, "expected": expected, "actual": actual, "path": str(p)})
+    df = pd.DataFrame(rows, columns=["name", "revision", "ok", "expected", "actual", "path"])
+    df.attrs["stale_staging"] = [str(p) for p in stale]
+    return df
+
+
+def remove(name: str) -> list[Path]:
+    """Delete a dataset's cached revisions (all, or the pinned one), and its stale staging."""
+    source, rev = open_source(name)
+    key = source.key
+    base = cache.entry_dir(key, "x").parent
+    with cache.entry_lock(key):
+        cache.clean_stale_staging(key, held=True)
+        targets = [p for p in sorted(base.glob("*")) if p.is_dir() and (rev is None or p.name == rev)] \
+            if base.is_dir() else []
+        if not targets:
+            raise DatasetNotFoundError(f"{name} is not cached", name=name)
+        for p in targets:
+            shutil.rmtree(p)
+    return targets
+
+
+# ---------------------------------------------------------------------------------------------- push
+def push(path: str | os.PathLike, to: str, *, token: str | None = None, message: str | None = None,
+         private: bool = False) -> tuple[str, str]:
+    """Publish a dataset folder to a Hugging Face dataset repo; returns (repo, pinned commit)."""
+    if not to.startswith("hf://"):
+        raise DistillhubError(f"--to must be hf://org/repo, got `{to}`")
+    from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset
+
+    repo, _ = parse_hf(to)
+    folder = Path(path)
+    ds = Dataset.load(folder)  # only valid artifacts are published
+    if offline():
+        raise DistillhubError("cannot push while offline (HF_HUB_OFFLINE is set)")
+    try:
+        from huggingface_hub import HfApi
+    except ImportError:
+        raise DistillhubError('push needs huggingface_hub: pip install "distillhub[hub]"') from None
+    api = HfApi(endpoint=hf_endpoint(), token=token)
+    with tempfile.TemporaryDirectory(prefix="distillhub-push-") as tmp_name:  # upload exactly the artifact's two files
+        tmp = Path(tmp_name)
+        shutil.copy(folder / TENSORS_FILE, tmp / TENSORS_FILE)
+        shutil.copy(folder / CARD_FILE, tmp / CARD_FILE)
+        from distillhub.plots import add_preview
+
+        add_preview(ds, folder, tmp)  # and preview.png, which the card embeds so the Hub page shows the data
+        try:
+            api.create_repo(repo_id=repo, repo_type="dataset", exist_ok=True, private=private)
+            info = api.upload_folder(folder_path=str(tmp), repo_id=repo, repo_type="dataset",
+                                     commit_message=message or f"distillhub push {ds.name}")
+        except Exception as exc:  # noqa: BLE001 - one clear line for any client failure
+            raise hf_error(exc, repo, None, TENSORS_FILE) from None
+    return repo, info.oid
