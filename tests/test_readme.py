@@ -202,7 +202,7 @@ def test_readme_mirror_recipe_builds_a_mirror_pull_accepts(tmp_path, reference_d
     rl2sl = {f["url"] for e in _index_values("rl2sl/") for f in e.source["files"]}
     got = {"https://" + p.relative_to(mirror).as_posix() for p in mirror.rglob("*") if p.is_file()}
     assert got == rl2sl
-    from distillhub.registry.hub import pull
+    from distillhub.registry.ops import pull
 
     assert pull("centipede-k10", mirror=mirror, progress=False).k == 10
 
