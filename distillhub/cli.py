@@ -480,7 +480,7 @@ def _print_frame(df, as_json: bool, empty: str) -> None:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from distillhub.registry.hub import list_datasets
+    from distillhub.registry.ops import list_datasets
 
     df = list_datasets(task=args.task, k=args.k, namespace=args.namespace, tag=args.tag)
     _print_frame(df.drop(columns=["tags"]) if not args.json else df, args.json, "no dataset matches")
@@ -488,7 +488,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_search(args: argparse.Namespace) -> int:
-    from distillhub.registry.hub import search
+    from distillhub.registry.ops import search
 
     df = search(args.text)
     _print_frame(df, args.json, f"no dataset matches `{args.text}`")
@@ -500,7 +500,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
     import yaml
 
-    from distillhub.registry.hub import show
+    from distillhub.registry.ops import show
 
     if args.plot or args.output:
         from distillhub.plots import write_dataset_plot
@@ -541,7 +541,7 @@ def cmd_curves(args: argparse.Namespace) -> int:
 
 
 def cmd_pull(args: argparse.Namespace) -> int:
-    from distillhub.registry.hub import pull
+    from distillhub.registry.ops import pull
 
     for name in args.names:
         ds = pull(name, mirror=args.mirror, progress=not args.no_progress, force=args.force)
@@ -550,7 +550,7 @@ def cmd_pull(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from distillhub.registry.hub import verify
+    from distillhub.registry.ops import verify
 
     df = verify(args.names or None)
     for p in df.attrs.get("stale_staging", []):
@@ -566,7 +566,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_rm(args: argparse.Namespace) -> int:
-    from distillhub.registry.hub import remove
+    from distillhub.registry.ops import remove
 
     for p in remove(args.name):
         print(f"removed {p}")
@@ -574,7 +574,7 @@ def cmd_rm(args: argparse.Namespace) -> int:
 
 
 def cmd_push(args: argparse.Namespace) -> int:
-    from distillhub.registry.hub import push
+    from distillhub.registry.ops import push
 
     repo, rev = push(args.path, args.to, token=args.token, message=args.message)
     print(f"pushed {args.path} to hf://{repo} at revision {rev}")
