@@ -6,19 +6,112 @@
 >>> dh.score(trained, ds, episodes=20)                   # pandas DataFrame
 >>> dh.evaluate(ds, ["lambda", "random-h"], n_learners=100)
 >>> dh.fidelity(ds, n_archs=20, seeds=2).table()        # one-step score vs PPO ranking of architectures
+
+The names are bound on first use (PEP 562), so ``import distillhub`` (and ``distillhub --help``)
+imports neither torch nor pandas.
 """
+
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-from distillhub.api import evaluate_df as evaluate  # noqa: E402
-from distillhub.api import evaluate_grid_df as evaluate_grid  # noqa: E402
-from distillhub.api import load, score, train  # noqa: E402
-from distillhub.dataset import Dataset  # noqa: E402
-from distillhub.errors import DistillhubError  # noqa: E402
-from distillhub.fidelity import run_fidelity as fidelity  # noqa: E402
-from distillhub.learners import LearnerSpec, get_distribution  # noqa: E402
-from distillhub.learners.space import load_space  # noqa: E402
-from distillhub.registry.legacy import import_legacy  # noqa: E402
+# public name -> (module, attribute)
+_LAZY: dict[str, tuple[str, str]] = {
+    "Dataset": ("distillhub.dataset", "Dataset"),
+    "DistillhubError": ("distillhub.errors", "DistillhubError"),
+    "EvalOptions": ("distillhub.evaluate.options", "EvalOptions"),
+    "LearnerSpec": ("distillhub.learners.spec", "LearnerSpec"),
+    "evaluate_grid": ("distillhub.api", "evaluate_grid_df"),
+    "get_distribution": ("distillhub.learners.distributions", "get_distribution"),
+    "import_legacy": ("distillhub.registry.legacy", "import_legacy"),
+    "load": ("distillhub.api", "load"),
+    "load_space": ("distillhub.learners.space", "load_space"),
+    "score": ("distillhub.api", "score"),
+    "train": ("distillhub.api", "train"),
+}
 
-__all__ = ["Dataset", "DistillhubError", "LearnerSpec", "evaluate", "evaluate_grid", "fidelity", "get_distribution",
-           "import_legacy", "load", "load_space", "score", "train", "__version__"]
+# Public calls that share their name with a subpackage: ``dh.evaluate(ds)`` and ``distillhub.evaluate.core``,
+# ``dh.fidelity(ds)`` and ``distillhub.fidelity.study``. Python's import system binds a subpackage onto its
+# parent when it first loads it, whatever the parent bound that name to before, so a function here would be
+# replaced by the module (or hide it) depending on import order. Instead the subpackage *is* the name, and
+# becomes callable as it is bound: subpackage -> (module, function) its call delegates to.
+_CALLABLE_SUBPACKAGES: dict[str, tuple[str, str]] = {
+    "evaluate": ("distillhub.api", "evaluate_df"),
+    "fidelity": ("distillhub.fidelity.study", "run_fidelity"),
+}
+
+__all__ = [
+    "Dataset",
+    "DistillhubError",
+    "EvalOptions",
+    "LearnerSpec",
+    "__version__",
+    "evaluate",
+    "evaluate_grid",
+    "fidelity",
+    "get_distribution",
+    "import_legacy",
+    "load",
+    "load_space",
+    "score",
+    "train",
+]
+
+
+class CallablePackage(types.ModuleType):
+    """A subpackage whose call is a library function (``dh.evaluate(...)`` is
+    :func:`distillhub.api.evaluate_df`, ``dh.fidelity(...)`` is :func:`distillhub.fidelity.study.run_fidelity`)."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.function(*args, **kwargs)
+
+    @property
+    def function(self) -> Any:
+        """The function this package's call runs."""
+        module, attr = _CALLABLE_SUBPACKAGES[self.__name__.rpartition(".")[2]]
+        return getattr(importlib.import_module(module), attr)
+
+
+class _Package(types.ModuleType):
+    def __setattr__(self, name: str, value: Any) -> None:
+        # the import system's `setattr(distillhub, "evaluate", <module distillhub.evaluate>)`
+        if name in _CALLABLE_SUBPACKAGES and type(value) is types.ModuleType:
+            value.__class__ = CallablePackage
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name's module on first use."""
+    if name in _CALLABLE_SUBPACKAGES:
+        return importlib.import_module(f"{__name__}.{name}")  # binds it, callable, through _Package
+    try:
+        module, attr = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    return getattr(importlib.import_module(module), attr)
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
+
+if TYPE_CHECKING:  # what a type checker and an IDE see
+    from distillhub import evaluate as evaluate
+    from distillhub import fidelity as fidelity
+    from distillhub.api import evaluate_grid_df as evaluate_grid
+    from distillhub.api import load, score, train
+    from distillhub.dataset import Dataset
+    from distillhub.errors import DistillhubError
+    from distillhub.evaluate.options import EvalOptions
+    from distillhub.learners.distributions import get_distribution
+    from distillhub.learners.space import load_space
+    from distillhub.learners.spec import LearnerSpec
+    from distillhub.registry.legacy import import_legacy

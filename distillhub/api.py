@@ -1,25 +1,26 @@
-"""The Python API for NAS and hyper-parameter scripts: load, train one step, score, tabulate."""
+"""The Python API for NAS and hyper-parameter scripts: load, train one step, score, tabulate.
+
+It imports torch and pandas when first called, not when imported (``import distillhub`` stays quick).
+"""
 
 from __future__ import annotations
 
 import os
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
-import torch
-
-from distillhub.dataset import Dataset
-from distillhub.envs.tasks import Task
 from distillhub.errors import DistillhubError, InvalidArgumentError
-from distillhub.evaluate.core import cell_seeds, scoring_task
-from distillhub.evaluate.obsnorm import ObsNorm, check_obs_norm
-from distillhub.evaluate.rollout import run_episodes
-from distillhub.evaluate.stats import summarize
-from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table
-from distillhub.registry import load_dataset
+from distillhub.evaluate.options import EvalOptions
 
-__all__ = ["evaluate_df", "evaluate_grid_df", "load", "score", "train"]
+if TYPE_CHECKING:
+    import pandas as pd
+    import torch
+
+    from distillhub.dataset import Dataset
+    from distillhub.envs.tasks import Task
+
+__all__ = ["EvalOptions", "evaluate_df", "evaluate_grid_df", "load", "score", "train"]
 
 
 def load(name_or_path: str | os.PathLike) -> Dataset:
@@ -28,6 +29,9 @@ def load(name_or_path: str | os.PathLike) -> Dataset:
 
 
 def _as_dataset(dataset: Dataset | str | os.PathLike) -> Dataset:
+    from distillhub.dataset import Dataset
+    from distillhub.registry import load_dataset
+
     if isinstance(dataset, Dataset):
         return dataset
     if not isinstance(dataset, (str, os.PathLike)):
@@ -44,6 +48,8 @@ def _as_dataset(dataset: Dataset | str | os.PathLike) -> Dataset:
 
 def train(models: torch.nn.Module | Sequence[torch.nn.Module], dataset: Dataset | str, *, inplace: bool = False):
     """Train one model, or each of a list, one SGD step on ``dataset`` (copies unless ``inplace``)."""
+    import torch
+
     ds = _as_dataset(dataset)
     if isinstance(models, torch.nn.Module):
         return ds.train_module(models, inplace=inplace)
@@ -67,7 +73,14 @@ def score(
     no score (NaN) and its note says why. A model that cannot take the observations, or returns
     something other than a float tensor of ``[B, n_actions]``, is refused (``InvalidModelError``).
     """
+    import pandas as pd
+    import torch
+
+    from distillhub.envs.tasks import Task
+    from distillhub.evaluate.core import cell_seeds
     from distillhub.evaluate.guards import cell_bytes, finite_policy
+    from distillhub.evaluate.rollout import run_episodes
+    from distillhub.evaluate.stats import summarize
     from distillhub.learners.modules import check_module, run_module
     from distillhub.limits import check_count, check_device, check_memory, check_seed
 
@@ -110,49 +123,40 @@ def score(
     return pd.DataFrame(rows)
 
 
-def _checked(datasets: Sequence[Dataset], env: str | Task | None) -> list[Dataset]:
-    """``datasets``, after refusing an ``env`` that is not each one's own (see ``scoring_task``)."""
-    for ds in datasets:
-        scoring_task(ds, env)
-    return list(datasets)
+def evaluate_df(datasets, distributions=("lambda",), *, options: EvalOptions | None = None,
+                **settings: Any) -> pd.DataFrame:
+    """The evaluator's rows (dataset x distribution) as a DataFrame, for a dataset (a :class:`Dataset`, a
+    name or a path) or a list of them, and one distribution (name or spec) or a list.
 
+    ``options`` (an :class:`~distillhub.evaluate.options.EvalOptions`) and ``settings`` (any of its fields
+    by name, which replace the options') say how: ``n_learners`` x ``n_episodes`` per cell (default 100 x
+    100), ``seed``, ``device``, ``max_envs``, ``max_steps`` (truncate every episode), ``obs_norm`` and
+    ``warmup_steps`` (where a MuJoCo dataset's observation statistics come from, as ``--obs-norm``: ``auto``,
+    the dataset's own, or ``warmup``, ``fixed-point``, or an object such as ``FixedPoint(tol=1e-3)``; each
+    row's ``note`` says what was used), ``env`` (``Hopper-v4``: the environment to score in, which must be
+    each dataset's own), ``precision`` and ``pipeline`` (Atari: ``"bfloat16"`` and ``"ale-vector"`` play
+    faster, as ``--precision/--pipeline``) and ``random_agent`` (a uniform-random row per dataset).
 
-def evaluate_df(datasets, distributions=("lambda",), *, n_learners: int = 100, n_episodes: int = 100, seed: int = 0,
-                device: str = "cpu", env: str | Task | None = None, precision: str = "float32",
-                pipeline: str | None = None, obs_norm: str | ObsNorm = "auto", max_steps: int | None = None,
-                random_agent: bool = False) -> pd.DataFrame:
-    """The evaluator's rows (dataset x distribution) as a DataFrame. ``env`` (``Hopper-v4``) names the
-    environment to score in; it must be each dataset's own. For Atari, ``precision="bfloat16"`` and
-    ``pipeline="ale-vector"`` play faster (as ``distillhub eval --precision/--pipeline``).
-
-    ``obs_norm`` is where a MuJoCo dataset's observation statistics come from, as ``--obs-norm``:
-    ``auto`` (the dataset's own), ``dataset``, ``warmup`` or ``fixed-point``, or an object with settings,
-    e.g. ``FixedPoint(tol=1e-3, max_iter=12)`` (``distillhub.evaluate.obsnorm``); each row's ``note``
-    says what was used (for ``fixed-point``: iterations run and the final relative change).
-    ``max_steps`` truncates every episode; ``random_agent`` adds a uniform-random row per dataset.
-
-    >>> dh.evaluate("rl2sl/hopper-k64", obs_norm="fixed-point", n_learners=20, n_episodes=5)  # doctest: +SKIP
+    >>> dh.evaluate("rl2sl/hopper-k64", obs_norm="warmup", n_learners=20, n_episodes=5)  # doctest: +SKIP
     """
+    from distillhub.dataset import Dataset
+    from distillhub.evaluate.tables import evaluate_table
+
+    opts = EvalOptions.of(options, **settings)
     if isinstance(datasets, (str, os.PathLike, Dataset)):
         datasets = [datasets]
-    loaded = _checked([_as_dataset(d) for d in datasets], env)
-    for ds in loaded:  # refuse an obs_norm a dataset cannot take before any cell runs
-        check_obs_norm(obs_norm, ds)
     if isinstance(distributions, str):  # one distribution (or spec), not a sequence of one-letter names
         distributions = [distributions]
-    return evaluate_table(loaded, list(distributions), n_learners=n_learners, n_episodes=n_episodes, seed=seed,
-                          device=device, precision=precision, pipeline=pipeline, obs_norm=obs_norm,
-                          max_steps=max_steps, random_agent=random_agent)
+    return evaluate_table([_as_dataset(d) for d in datasets], list(distributions), opts)
 
 
-def evaluate_grid_df(dataset, grid: str = "L=0..5,h=32..256", *, act: str = "tanh", n_learners: int = 100,
-                     n_episodes: int = 100, seed: int = 0, device: str = "cpu",
-                     env: str | Task | None = None) -> pd.DataFrame:
-    """One row per (L, h) architecture of ``grid``, each cell ``n_learners`` x ``n_episodes``; ``env`` as
-    in :func:`evaluate_df`."""
+def evaluate_grid_df(dataset, grid: str = "L=0..5,h=32..256", *, act: str = "tanh", paper_rows: bool = False,
+                     options: EvalOptions | None = None, **settings: Any) -> pd.DataFrame:
+    """One row per (L, h) architecture of ``grid`` (``act`` between layers; ``paper_rows``: rows as the
+    paper's Table 5 labels them), each cell evaluated with ``options`` and ``settings`` as in
+    :func:`evaluate_df` (``random_agent`` adds its row, with no ``L`` or ``h``)."""
+    from distillhub.evaluate.tables import evaluate_arch_grid
     from distillhub.learners.spec import LearnerSpec
 
-    (ds,) = _checked([_as_dataset(dataset)], env)
-    return evaluate_arch_grid(ds, grid, base=LearnerSpec(act=act), n_learners=n_learners,
-                              n_episodes=n_episodes, seed=seed, device=device)
-
+    opts = EvalOptions.of(options, **settings)
+    return evaluate_arch_grid(_as_dataset(dataset), grid, opts, base=LearnerSpec(act=act), paper_rows=paper_rows)

@@ -216,13 +216,39 @@ def _index_values(prefix: str):
 @pytest.mark.slow
 @pytest.mark.parametrize("cmd", [c for b in BLOCKS for c in _commands(b) if c.split()[1] == "table"])
 def test_readme_table_commands(cmd, tmp_path):
-    _run(f"{cmd} --results-dir {tmp_path}", mirror=authors_mirror())
+    from distillhub.evaluate.tables import load_experiment
+
+    exp = load_experiment(ROOT / shlex.split(cmd)[2])
+    proc = _run(f"{cmd} --results-dir {tmp_path}", mirror=authors_mirror())
+    assert proc.stdout.startswith(exp.title + "\n"), proc.stdout[:500]
+    md = (tmp_path / f"{exp.name}.md").read_text()
+    assert md.startswith(f"# {exp.title}\n") and "|" in md
+    assert f"wrote {tmp_path / exp.name}.md, .csv and .json" in proc.stderr
 
 
-def test_readme_python_api_block():
+def test_readme_python_api_block(capsys):
+    """The README's Python block runs, and what it prints is what its comments say: the trained module's
+    score (one row, a mean over its episodes) and the evaluator's rows, one per distribution."""
+    import pandas as pd
+
     block = re.findall(r"```python\n(.*?)```", README, flags=re.DOTALL)[0]
     block = block.replace("episodes=20", "episodes=3").replace("n_learners=20, n_episodes=10", "n_learners=3, n_episodes=2")
-    exec(compile(block, "README.md", "exec"), {})  # noqa: S102 - the README's own code, run as a reader would
+    printed = []
+
+    def record(*args, **kwargs):
+        printed.extend(args)
+        print(*args, **kwargs)
+
+    exec(compile(block, "README.md", "exec"), {"print": record})  # noqa: S102 - the README's own code, as a reader runs it
+    out = capsys.readouterr().out
+    assert len(printed) == 2 and all(isinstance(p, pd.DataFrame) for p in printed), printed
+    score, table = printed
+    assert list(score["model"]) == ["model-0"] and list(score["episodes"]) == [3]
+    assert 1 <= score["mean"].iloc[0] <= 500 and {"std", "iqm"} <= set(score.columns)
+    assert list(table["distribution"]) == ["lambda", "random-h"] and set(table["dataset"]) == {"cartpole-2d-k3"}
+    assert list(table["n_learners"]) == [3, 3] and list(table["n_episodes"]) == [2, 2]
+    assert table["mean"].between(1, 500).all() and (table["ci_low"] <= table["ci_high"]).all()
+    assert "model-0" in out and "random-h" in out and "cartpole-2d-k3" in out
 
 
 @pytest.mark.parametrize("cmd", [c for b in BLOCKS for c in _commands(b) if c.split()[1] in LONG], ids=lambda c: c[:60])

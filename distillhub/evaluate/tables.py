@@ -17,7 +17,7 @@ from distillhub.envs.tasks import parse_task
 from distillhub.errors import DistillhubError, InvalidSpecError, UnknownNameError
 from distillhub.evaluate.core import RANDOM_AGENT, evaluate, evaluate_random, play_task
 from distillhub.evaluate.guards import preflight, preflight_random
-from distillhub.evaluate.obsnorm import ObsNorm
+from distillhub.evaluate.options import EvalOptions
 from distillhub.learners.distributions import Distribution, get_distribution, grid_distributions, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
 
@@ -33,49 +33,34 @@ def _bar(total: int, desc: str, progress: bool):
 def evaluate_table(
     datasets: Sequence[Dataset],
     distributions: Sequence[str | Distribution],
+    options: EvalOptions | None = None,
     *,
-    n_learners: int = 100,
-    n_episodes: int = 100,
-    seed: int = 0,
-    device: str | None = "cpu",
-    random_agent: bool = False,
     progress: bool = False,
-    max_steps: int | None = None,
-    obs_norm: str | dict | ObsNorm = "auto",
-    precision: str = "float32",
-    pipeline: str | None = None,
+    **settings: Any,
 ) -> pd.DataFrame:
-    """One row per (dataset, distribution) cell, plus one random-agent row per dataset if asked.
-    ``distributions`` is a sequence of names, specs or :class:`Distribution` objects; a bare string is one."""
+    """One row per (dataset, distribution) cell, plus one random-agent row per dataset if
+    ``random_agent``. ``distributions`` is a sequence of names, specs or :class:`Distribution` objects; a
+    bare string is one. The cells are evaluated with ``options``, and ``settings`` (``n_learners=20``)
+    replace its fields by name (:class:`~distillhub.evaluate.options.EvalOptions`)."""
+    opts = EvalOptions.of(options, **settings)
     if isinstance(distributions, (str, Distribution)):
         distributions = [distributions]
     dists = [get_distribution(d) if isinstance(d, str) else d for d in distributions]
     if not dists:
         raise InvalidSpecError("no learner distribution given; name at least one, e.g. lambda")
-    for ds in datasets:  # every cell's arguments and memory, before the first cell runs
+    for ds in datasets:  # every cell's options, arguments and memory, before the first cell runs
+        opts.check(ds)
         for dist in dists:
-            preflight(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, max_steps=max_steps)
-        if random_agent:
-            preflight_random(play_task(ds, pipeline), n_agents=n_learners, n_episodes=n_episodes, seed=seed)
+            _preflight(ds, dist, opts)
+        if opts.random_agent:
+            _preflight_random(ds, opts)
     rows = []
-    bar = _bar(len(datasets) * (len(dists) + random_agent), "evaluating", progress)
+    bar = _bar(len(datasets) * (len(dists) + opts.random_agent), "evaluating", progress)
     for ds in datasets:
         for dist in dists:
-            label = f"{ds.name} / {dist.name}"
-            bar.set_postfix_str(label)
-
-            def on_step(t: int, running: int, label=label) -> None:
-                if t % 25 == 0:
-                    bar.set_postfix_str(f"{label}: step {t}, {running} episodes running", refresh=False)
-
-            rows.append(evaluate(ds, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device,
-                                 max_steps=max_steps, obs_norm=obs_norm, precision=precision,
-                                 pipeline=pipeline, on_step=on_step if progress else None).row())
-            bar.update(1)
-        if random_agent:
-            rows.append(evaluate_random(play_task(ds, pipeline), n_agents=n_learners, n_episodes=n_episodes, seed=seed, device=device,
-                                        dataset_name=ds.name, max_steps=max_steps).row())
-            bar.update(1)
+            rows.append(_cell(ds, dist, opts, bar, f"{ds.name} / {dist.name}", progress).row())
+        if opts.random_agent:
+            rows.append(_random_cell(ds, opts, bar).row())
     bar.close()
     return pd.DataFrame(rows)
 
@@ -83,29 +68,74 @@ def evaluate_table(
 def evaluate_arch_grid(
     dataset: Dataset,
     grid: str | dict[str, list[int]],
+    options: EvalOptions | None = None,
     *,
     base: LearnerSpec | None = None,
     paper_rows: bool = False,
-    n_learners: int = 100,
-    n_episodes: int = 100,
-    seed: int = 0,
-    device: str | None = "cpu",
     progress: bool = False,
+    **settings: Any,
 ) -> pd.DataFrame:
-    """One row per (L, h) cell of ``grid`` (``L=0..5,h=32..256``), with ``L`` and ``h`` columns."""
+    """One row per (L, h) cell of ``grid`` (``L=0..5,h=32..256``), with ``L`` and ``h`` columns, plus the
+    random agent's row (``L`` and ``h`` empty) if ``random_agent``; ``options`` and ``settings`` as in
+    :func:`evaluate_table`."""
+    opts = EvalOptions.of(options, **settings)
     grid = parse_arch_grid(grid) if isinstance(grid, str) else grid
     cells = grid_distributions(grid, base or LearnerSpec(), paper_rows=paper_rows)
+    opts.check(dataset)
     for _, _, dist in cells:  # every cell's arguments and memory, before the first cell runs
-        preflight(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed)
+        _preflight(dataset, dist, opts)
+    if opts.random_agent:
+        _preflight_random(dataset, opts)
     rows = []
-    bar = _bar(len(cells), f"grid {dataset.name}", progress)
+    bar = _bar(len(cells) + opts.random_agent, f"grid {dataset.name}", progress)
     for L, h, dist in cells:
-        bar.set_postfix_str(f"L={L} h={h}")
-        row = evaluate(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device).row()
-        rows.append({"L": L, "h": h, **row})
-        bar.update(1)
+        rows.append({"L": L, "h": h, **_cell(dataset, dist, opts, bar, f"L={L} h={h}", progress).row()})
+    if opts.random_agent:
+        rows.append({"L": None, "h": None, **_random_cell(dataset, opts, bar).row()})
     bar.close()
-    return pd.DataFrame(rows)
+    df = pd.DataFrame(rows)
+    return df.astype({"L": "Int64", "h": "Int64"}) if opts.random_agent else df
+
+
+def _preflight(dataset: Dataset, dist: Distribution, opts: EvalOptions) -> None:
+    preflight(dataset, dist, n_learners=opts.n_learners, n_episodes=opts.n_episodes, seed=opts.seed,
+              max_steps=opts.max_steps, max_envs=opts.max_envs)
+
+
+def _preflight_random(dataset: Dataset, opts: EvalOptions) -> None:
+    preflight_random(play_task(dataset, opts.pipeline), n_agents=opts.n_learners, n_episodes=opts.n_episodes,
+                     seed=opts.seed)
+
+
+def _cell(dataset: Dataset, dist: Distribution, opts: EvalOptions, bar, label: str, progress: bool):
+    """One cell through :func:`~distillhub.evaluate.core.evaluate`, its steps shown on ``bar``."""
+    bar.set_postfix_str(label)
+
+    def on_step(t: int, running: int) -> None:
+        if t % 25 == 0:
+            bar.set_postfix_str(f"{label}: step {t}, {running} episodes running", refresh=False)
+
+    result = evaluate(dataset, dist, **opts.cell_kwargs(), on_step=on_step if progress else None)
+    bar.update(1)
+    return result
+
+
+def _random_cell(dataset: Dataset, opts: EvalOptions, bar):
+    """The uniform random agent on the task ``dataset``'s learners play, as a row of its table."""
+    bar.set_postfix_str(f"{dataset.name} / {RANDOM_AGENT}")
+    result = evaluate_random(play_task(dataset, opts.pipeline), **opts.random_kwargs(), dataset_name=dataset.name)
+    bar.update(1)
+    return result
+
+
+def grid_pivot(long: pd.DataFrame) -> pd.DataFrame:
+    """An architecture grid's paper layout (Table 5): rows ``L=...``, columns ``h=...``, cells the mean score
+    (rounded to 0.1); the random agent's row, if any, is left out."""
+    cells = long[long["distribution"] != RANDOM_AGENT].astype({"L": int, "h": int})
+    wide = cells.pivot(index="L", columns="h", values="mean").round(1)
+    wide.columns = [f"h={c}" for c in wide.columns]
+    wide.index = [f"L={i}" for i in wide.index]
+    return wide
 
 
 # ---------------------------------------------------------------------- experiment definitions
@@ -137,6 +167,11 @@ class Experiment:
     runs: list[dict[str, str]] = field(default_factory=list)
     within: list[dict[str, Any]] = field(default_factory=list)  # comparison: {column, paper, sigmas} checks
     fidelity: dict[str, Any] = field(default_factory=dict)  # fidelity: FidelitySettings fields, plus ppo: {...}
+
+    @property
+    def results_dir(self) -> Path:
+        """Where ``distillhub table`` writes this definition's results by default: ``results/`` beside it."""
+        return self.path.parent / "results"
 
     def resolve(self, ref: str) -> Path:
         p = Path(ref)
@@ -268,9 +303,9 @@ def _dataset_ref(exp: Experiment, entry: dict[str, str]) -> Dataset:
 def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes: int | None = None,
                    seed: int | None = None, device: str | None = "cpu", progress: bool = False) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run a definition; return (long rows, the paper-shaped wide table)."""
-    n = n_learners or exp.n_learners
-    m = n_episodes or exp.n_episodes
-    sd = exp.seed if seed is None else seed
+    opts = EvalOptions(n_learners=n_learners or exp.n_learners, n_episodes=n_episodes or exp.n_episodes,
+                       seed=exp.seed if seed is None else seed, device=device, obs_norm=exp.obs_norm,
+                       random_agent=exp.random_agent)
     if exp.kind == "table":
         datasets = [_dataset_ref(exp, e) for e in exp.datasets]
         names = [ds.name for ds in datasets]
@@ -278,20 +313,15 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
         if repeated:  # two sources whose cards carry one name would be one row
             raise InvalidSpecError(f"{exp.path}: datasets {', '.join(f'`{n}`' for n in repeated)} appear twice in "
                                    "the table: give each entry its own `label`")
-        long = evaluate_table(datasets, exp.distributions, n_learners=n, n_episodes=m, seed=sd, device=device,
-                              progress=progress, random_agent=exp.random_agent, obs_norm=exp.obs_norm)
+        long = evaluate_table(datasets, exp.distributions, opts, progress=progress)
         wide = pivot(long, index="dataset", columns="distribution", order=[d.name for d in datasets])
     elif exp.kind == "arch-grid":
         ds = _dataset_ref(exp, exp.datasets[0])
         base = LearnerSpec.parse(exp.learner) if exp.learner else LearnerSpec()
-        long = evaluate_arch_grid(ds, exp.grid, base=base, paper_rows=exp.paper_rows, n_learners=n, n_episodes=m,
-                                  seed=sd, device=device, progress=progress)
-        wide = long.pivot(index="L", columns="h", values="mean")
-        wide.columns = [f"h={c}" for c in wide.columns]
-        wide.index = [f"L={i}" for i in wide.index]
-        wide = wide.round(1)
+        long = evaluate_arch_grid(ds, exp.grid, opts, base=base, paper_rows=exp.paper_rows, progress=progress)
+        wide = grid_pivot(long)
     elif exp.kind == "comparison":
-        long, wide = _comparison(exp, n, m, sd, device, progress)
+        long, wide = _comparison(exp, opts, progress)
     elif exp.kind == "cost":
         long, wide = _cost(exp)
     elif exp.kind == "fidelity":
@@ -300,12 +330,41 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
         rows = []
         bar = _bar(len(exp.tasks), "random agent", progress)
         for t in exp.tasks:
-            rows.append(evaluate_random(parse_task(t), n_agents=n, n_episodes=m, seed=sd, device=device).row())
+            rows.append(evaluate_random(parse_task(t), **opts.random_kwargs()).row())
             bar.update(1)
         bar.close()
         long = pd.DataFrame(rows)
         wide = pivot(long, index="dataset", columns="distribution", order=exp.tasks)
     return long, wide
+
+
+def write_results(exp: Experiment, long: pd.DataFrame, wide: pd.DataFrame, out_dir: str | Path) -> list[Path]:
+    """Write a run of ``exp`` into ``out_dir`` (created if need be): ``NAME.md`` (title, notes, cell sizes and
+    wall time, the wide table), ``NAME.csv`` and ``NAME.json`` (the long rows), ``NAME-archs.csv`` for a
+    fidelity study (every architecture's scores) and ``NAME.png`` where the kind has a picture. Returns the
+    paths written, in that order."""
+    from distillhub.plots import write_table_plot
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    header = f"# {exp.title}\n\n" + "".join(f"- {n}\n" for n in exp.notes)
+    sizes = long[["n_learners", "n_episodes", "seed"]].dropna().drop_duplicates()
+    if len(sizes) == 1:
+        n, m, seed = (int(v) for v in sizes.iloc[0])
+        header += f"- {n} learners x {m} episodes per cell, seed {seed}, {long['seconds'].sum():.1f} s\n\n"
+    else:
+        header += "- cell sizes and seeds vary: see the n_learners, n_episodes and seed columns of the CSV/JSON\n\n"
+    texts = {".md": header + render(long, wide, "md") + "\n", ".csv": render(long, wide, "csv"),
+             ".json": render(long, wide, "json")}
+    if "archs" in long.attrs:  # a fidelity study: every architecture's scores beside the metrics
+        texts["-archs.csv"] = long.attrs["archs"].to_csv(index=False)
+    paths = []
+    for suffix, text in texts.items():
+        path = out_dir / f"{exp.name}{suffix}"
+        path.write_text(text)
+        paths.append(path)
+    png = write_table_plot(exp, long, out_dir)
+    return paths + ([Path(png)] if png else [])
 
 
 def _run_summary(exp: Experiment, ref: str) -> dict[str, Any]:
@@ -327,7 +386,7 @@ def convergence_epoch(evals: list[list[float]], fraction: float = 0.9) -> int | 
     return int(next(e for e, v in evals if v >= target))
 
 
-def _comparison(exp: Experiment, n: int, m: int, seed: int, device, progress: bool):
+def _comparison(exp: Experiment, opts: EvalOptions, progress: bool):
     """Rows x columns where each cell is ``random: TASK``, ``dataset: REF`` (evaluated now, with
     ``distribution``, ``obs_norm``, ``max_steps``, ``precision`` and ``pipeline``), ``run: FOLDER``
     (the final result in its run.json), or ``paper: {mean, std, n_learners, n_episodes}`` (a published
@@ -338,13 +397,13 @@ def _comparison(exp: Experiment, n: int, m: int, seed: int, device, progress: bo
     for label, col, cell in cells:
         bar.set_postfix_str(f"{label} / {col}")
         if "random" in cell:
-            row = evaluate_random(parse_task(cell["random"]), n_agents=n, n_episodes=m, seed=seed, device=device,
-                                  dataset_name=label, max_steps=cell.get("max_steps")).row()
+            row = evaluate_random(parse_task(cell["random"]), **opts.replace(max_steps=cell.get("max_steps")).random_kwargs(),
+                                  dataset_name=label).row()
         elif "dataset" in cell:
             ds = _dataset_ref(exp, {"source": cell["dataset"]})
-            row = evaluate(ds, cell.get("distribution", "lambda"), n_learners=n, n_episodes=m, seed=seed, device=device,
-                           obs_norm=cell.get("obs_norm", exp.obs_norm), max_steps=cell.get("max_steps"),
-                           precision=cell.get("precision", "float32"), pipeline=cell.get("pipeline")).row()
+            cell_opts = opts.replace(obs_norm=cell.get("obs_norm", exp.obs_norm), max_steps=cell.get("max_steps"),
+                                     precision=cell.get("precision", "float32"), pipeline=cell.get("pipeline"))
+            row = evaluate(ds, cell.get("distribution", "lambda"), **cell_opts.cell_kwargs()).row()
         elif "paper" in cell:
             quoted = cell["paper"]
             row = {"mean": quoted["mean"], "std": quoted.get("std"), "n_learners": quoted.get("n_learners"),
@@ -486,6 +545,19 @@ def render(long: pd.DataFrame, wide: pd.DataFrame | None, fmt: str) -> str:
     return show.to_string(index=index) + "\n"
 
 
+def render_eval(long: pd.DataFrame, wide: pd.DataFrame | None, fmt: str) -> str:
+    """What ``distillhub eval`` prints: for ``table``, the wide grid (if any) above the rows a terminal reader
+    wants (:func:`brief`) and the cells' notes, one per line; otherwise :func:`render` (the wide grid only
+    in ``md`` and ``latex``)."""
+    if fmt != "table":
+        return render(long, wide if fmt in ("md", "latex") else None, fmt)
+    text = brief(long).to_string(index=False) + "\n"
+    if wide is not None:
+        text = wide.to_string() + "\n\n" + text
+    notes = sorted({n for n in long.get("note", []) if n})
+    return text + "".join(f"note: {n}\n" for n in notes)
+
+
 def brief(long: pd.DataFrame) -> pd.DataFrame:
     """The long rows with the columns a terminal reader wants."""
     keep = ["dataset", "distribution", "L", "h", "n_learners", "n_episodes", "mean", "std", "iqm", "ci_low", "ci_high", "seconds"]
@@ -495,4 +567,4 @@ def brief(long: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-__all__ += ["RANDOM_AGENT", "brief", "pivot", "within_paper"]
+__all__ += ["RANDOM_AGENT", "brief", "grid_pivot", "pivot", "render_eval", "within_paper", "write_results"]

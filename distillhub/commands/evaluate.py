@@ -1,0 +1,167 @@
+"""``distillhub eval`` and ``distillhub table``: score learners trained on datasets, tabulate experiments."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from distillhub.commands.base import Command, Parser, add_output_args, check_output, emit, positive, seed
+from distillhub.errors import InvalidSpecError
+
+# EvalOptions field -> the `eval` flag's dest that sets it (every field has one; tests hold it to that)
+EVAL_FLAGS = {"n_learners": "agents", "n_episodes": "episodes", "seed": "seed", "device": "device",
+              "max_envs": "max_envs", "max_steps": "max_steps", "obs_norm": "obs_norm", "warmup_steps": "warmup_steps",
+              "env": "env", "precision": "precision", "pipeline": "pipeline", "random_agent": "random_agent"}
+
+
+def _eval_args(e: Parser) -> None:
+    from distillhub.learners.distributions import DISTRIBUTIONS
+
+    e.epilog = f"distributions: {', '.join(DISTRIBUTIONS)}, or a learner spec such as 'mlp(L=3,h=128,act=relu)'"
+    e.add_argument("datasets", nargs="+", metavar="DATASET")
+    g = e.add_mutually_exclusive_group()
+    g.add_argument("--dist", default="lambda", help="comma-separated learner distributions (default: lambda)")
+    g.add_argument("--arch-grid", metavar="GRID",
+                   help="architecture grid, e.g. L=0..5,h=32..256 (L counts by one, h doubles) or h=32,48,64")
+    e.add_argument("--act", default="tanh", help="activation of --arch-grid learners (tanh, relu, linear)")
+    e.add_argument("--paper-rows", action="store_true",
+                   help="--arch-grid rows as the paper's Table 5 labels them (row L has L+1 hidden layers)")
+    e.add_argument("--agents", type=positive, default=100, help="learners per cell (default: 100)")
+    e.add_argument("--episodes", type=positive, default=100, help="episodes per learner (default: 100)")
+    e.add_argument("--seed", type=seed, default=0, help="seed of learner inits and episodes (default: 0)")
+    e.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
+    e.add_argument("--random-agent", action="store_true", help="add the uniform random agent as a row per dataset")
+    e.add_argument("--mirror", metavar="DIR", help="mirror folder for registered datasets not yet cached")
+    e.add_argument("--max-steps", type=positive, help="truncate every episode after this many agent steps (Atari guard)")
+    e.add_argument("--env", metavar="ENV_ID",
+                   help="the environment to score in, e.g. Hopper-v4 or cartpole-2d (default: the dataset's own); "
+                   "it must be the one the dataset was distilled on: another version (a Hopper-v5 dataset on "
+                   "Hopper-v4) or another task is refused, since its learners only mean something there")
+    e.add_argument("--obs-norm", choices=["auto", "dataset", "warmup", "fixed-point"], default="auto",
+                   help="MuJoCo observation normalisation: the dataset's frozen obs_mean/obs_var, or estimated "
+                   "(needed for the authors' files, which lack them) by a warm-up with a running normaliser, or by "
+                   "fixed-point: from the warm-up, the trained learners play and the statistics of the states they "
+                   "visit are folded in until they stop moving (at most 8 iterations; see the row's note)")
+    e.add_argument("--warmup-steps", type=positive, default=1000, metavar="N",
+                   help="steps of the warm-up that --obs-norm warmup and fixed-point start from (default: 1000)")
+    e.add_argument("--precision", choices=["float32", "bfloat16"], default="float32",
+                   help="dtype the trained Atari learners play in (default: float32). bfloat16 plays about 1.5x "
+                   "faster on a CPU with bfloat16 units (the CNN reads half the memory); the action probabilities "
+                   "move by about 0.0004 in total variation, so scores agree within their noise. Training is "
+                   "float32 either way")
+    e.add_argument("--pipeline", choices=["dataset", "ale-vector", "gymnasium"], default="dataset",
+                   help="Atari preprocessing to play on (default: the one the dataset's card records). The two "
+                   "give the same frames except right after a reset; ale-vector steps the emulators in C++ "
+                   "threads alongside the CNN, so it plays a gymnasium-made dataset (the authors') faster")
+    e.add_argument("--max-envs", type=positive, default=20_000, metavar="N",
+                   help="most episodes played at once; learners are trained and played in chunks of "
+                   "max-envs / episodes (default: 20000)")
+    add_output_args(e)
+
+
+def eval_options(args: argparse.Namespace):
+    """The :class:`~distillhub.evaluate.options.EvalOptions` that ``eval``'s flags say (:data:`EVAL_FLAGS`)."""
+    from distillhub.evaluate.options import EvalOptions
+
+    return EvalOptions(**{name: getattr(args, dest) for name, dest in EVAL_FLAGS.items()})
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from distillhub.envs.tasks import task_for_env
+    from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table, grid_pivot, render_eval
+    from distillhub.learners.distributions import get_distribution, parse_arch_grid
+    from distillhub.learners.spec import LearnerSpec
+    from distillhub.limits import check_device, check_name
+    from distillhub.registry import load_dataset
+
+    opts = eval_options(args)
+    if args.env:
+        opts = opts.replace(env=task_for_env(args.env))  # a bad --env fails before anything loads
+    check_device(args.device)
+    check_output(args.output)
+    for d in args.datasets:  # `eval ""` would otherwise load the current folder
+        if not d.strip():
+            raise InvalidSpecError("DATASET is empty; name a dataset (cartpole-2d-k3), a folder or a .pt file")
+        check_name(d, "DATASET")
+
+    def load_all():
+        datasets = [load_dataset(d, mirror=args.mirror) for d in args.datasets]
+        for ds in datasets:  # refuse a foreign --env or an option the dataset cannot take before running anything
+            opts.check(ds)
+        return datasets
+
+    progress = not args.no_progress
+    wide = None
+    if args.arch_grid is not None:  # `--arch-grid ""` is a malformed grid, not "no grid"
+        if args.precision != "float32" or args.pipeline != "dataset":
+            raise InvalidSpecError("--precision and --pipeline are for Atari datasets, whose learner is fixed "
+                                   "(alpha_a); --arch-grid evaluates MLP learners: drop one of them")
+        grid, base = parse_arch_grid(args.arch_grid), LearnerSpec(act=args.act)
+        datasets = load_all()
+        import pandas as pd
+
+        long = pd.concat([evaluate_arch_grid(ds, grid, opts, base=base, paper_rows=args.paper_rows, progress=progress)
+                          for ds in datasets], ignore_index=True)
+        if len(datasets) == 1:
+            wide = grid_pivot(long)
+    else:
+        names = [n.strip() for n in args.dist.split(",") if n.strip()]
+        if not names:
+            raise InvalidSpecError("--dist is empty; name at least one distribution, e.g. --dist lambda")
+        dists = [get_distribution(n) for n in names]  # fail on a bad name before loading or running anything
+        long = evaluate_table(load_all(), dists, opts, progress=progress)
+    emit(render_eval(long, wide, args.format), args.output)
+    return 0
+
+
+def _table_args(t: Parser) -> None:
+    t.add_argument("experiment", metavar="EXPERIMENT", help="path of the definition, e.g. eval/table1.yaml")
+    t.add_argument("--agents", type=positive, help="override the definition's learners per cell")
+    t.add_argument("--episodes", type=positive, help="override the definition's episodes per learner")
+    t.add_argument("--seed", type=seed, help="override the definition's seed")
+    t.add_argument("--device", default="cpu", help="cpu, cuda or auto (default: cpu)")
+    t.add_argument("--results-dir", metavar="DIR", help="where to write NAME.md/.csv/.json (default: eval/results)")
+    t.add_argument("--plot-only", action="store_true",
+                   help="only re-draw NAME.png (heatmap or grouped bars) from the saved NAME.csv; evaluates nothing")
+    add_output_args(t)
+
+
+def run_table(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from distillhub.evaluate.tables import load_experiment, render, run_experiment, write_results
+    from distillhub.limits import check_device
+
+    exp = load_experiment(args.experiment)
+    check_device(args.device)
+    check_output(args.output)
+    out_dir = Path(args.results_dir) if args.results_dir else exp.results_dir
+    if args.plot_only:
+        from distillhub.plots import table_plot_from_results
+
+        png = table_plot_from_results(exp, out_dir)
+        print(f"wrote {png}" if png else f"{exp.name}: a {exp.kind} table has no picture; its numbers read better")
+        return 0
+    long, wide = run_experiment(exp, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
+                                device=args.device, progress=not args.no_progress)
+    paths = write_results(exp, long, wide, out_dir)
+    emit((exp.title + "\n" if args.format == "table" else "") + render(long, wide, args.format), args.output)
+    picture = " and .png" if any(p.suffix == ".png" for p in paths) else ""
+    print(f"wrote {out_dir / exp.name}.md, .csv and .json{picture}", file=sys.stderr)
+    return 0
+
+
+EVAL = Command(
+    "eval", help="train sampled learners one step on datasets and score them",
+    description="Sample learners from a distribution (or an architecture grid), train each one SGD step on "
+    "the dataset, run episodes with sampled actions, and report mean and std across learners, IQM and a 95%% "
+    "bootstrap CI of the mean. DATASET is a bundled name (cartpole-2d-k3), an artifact folder, or an "
+    "authors' .pt file.",
+    build=_eval_args, run=run_eval,
+)
+TABLE = Command(
+    "table", help="run an experiment definition from eval/ and write its table",
+    description="Run an experiment definition (eval/table1.yaml, eval/table5.yaml, "
+    "eval/random_agent.yaml) and write its table next to it (eval/results/NAME.md and .csv) or to --output.",
+    build=_table_args, run=run_table,
+)

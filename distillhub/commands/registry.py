@@ -1,0 +1,184 @@
+"""The registry commands: ``list``, ``search``, ``show``, ``pull``, ``verify``, ``rm`` and ``push``.
+
+They import neither torch nor scipy until a dataset is loaded, so that they answer at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from distillhub.commands.base import Command, Parser, positive
+from distillhub.errors import InvalidSpecError
+
+
+def _print_frame(df, as_json: bool, empty: str) -> None:
+    if as_json:
+        import json
+
+        print(json.dumps(json.loads(df.to_json(orient="records")), indent=2))
+    else:
+        print(df.to_string(index=False) if len(df) else empty)
+
+
+def _list_args(ls: Parser) -> None:
+    ls.add_argument("--task", help="only this task, e.g. cartpole-3d or centipede")
+    ls.add_argument("--k", type=positive, help="only datasets with k instances")
+    ls.add_argument("--namespace", choices=["distillhub", "rl2sl"], help="only this namespace")
+    ls.add_argument("--tag", help="only datasets carrying this tag (e.g. atari, mujoco, paper)")
+    ls.add_argument("--json", action="store_true", help="print JSON")
+
+
+def run_list(args: argparse.Namespace) -> int:
+    from distillhub.registry.ops import list_datasets
+
+    df = list_datasets(task=args.task, k=args.k, namespace=args.namespace, tag=args.tag)
+    _print_frame(df.drop(columns=["tags"]) if not args.json else df, args.json, "no dataset matches")
+    return 0
+
+
+def _search_args(se: Parser) -> None:
+    se.add_argument("text", metavar="TEXT")
+    se.add_argument("--json", action="store_true", help="print JSON")
+
+
+def run_search(args: argparse.Namespace) -> int:
+    from distillhub.registry.ops import search
+
+    _print_frame(search(args.text), args.json, f"no dataset matches `{args.text}`")
+    return 0
+
+
+def _show_args(sh: Parser) -> None:
+    sh.add_argument("name", metavar="NAME", help="e.g. centipede-k10 or rl2sl/cartpole-3d-k4")
+    sh.add_argument("--json", action="store_true", help="print the card's metadata as JSON")
+    sh.add_argument("--plot", action="store_true",
+                    help="draw the instances and their labels to a PNG instead of printing the card (NAME may also "
+                    "be a dataset folder; a registered name is pulled first)")
+    sh.add_argument("-o", "--output", metavar="FILE.png", help="with --plot: the PNG to write (default: ./NAME.png)")
+
+
+def run_show(args: argparse.Namespace) -> int:
+    if args.plot or args.output:
+        from distillhub.plots import write_dataset_plot
+
+        if not args.plot:
+            raise InvalidSpecError("-o/--output names the --plot picture: add --plot")
+        path, (w, h), ds = write_dataset_plot(args.name, args.output)
+        print(f"wrote {path} ({w} x {h} px): {ds.name}, sha256 {ds.card.meta.get('sha256', '')[:16]}…")
+        return 0
+    from distillhub.card import card_summary
+    from distillhub.registry.ops import show
+
+    info = show(args.name)
+    if args.json:
+        import json
+
+        print(json.dumps({**info["meta"], "cached_path": info["cached_path"]}, indent=2, default=str))
+    else:
+        print(card_summary(info["meta"], info["body"], cached_path=info["cached_path"]))
+    return 0
+
+
+def _pull_args(pl: Parser) -> None:
+    pl.add_argument("names", nargs="+", metavar="NAME")
+    pl.add_argument("--mirror", metavar="DIR", help="local folder mirroring upstream URLs (or DISTILLHUB_MIRROR)")
+    pl.add_argument("--force", action="store_true", help="download again even if cached")
+    pl.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def run_pull(args: argparse.Namespace) -> int:
+    from distillhub.registry.ops import pull
+
+    for name in args.names:
+        ds = pull(name, mirror=args.mirror, progress=not args.no_progress, force=args.force)
+        print(f"{name}: {ds.name} ({ds.task.name}, k = {ds.k}) in {ds.path}  sha256 {ds.card.meta.get('sha256', '')[:16]}…")
+    return 0
+
+
+def _verify_args(ve: Parser) -> None:
+    ve.add_argument("names", nargs="*", metavar="NAME")
+
+
+def run_verify(args: argparse.Namespace) -> int:
+    from distillhub.registry.ops import verify
+
+    df = verify(args.names or None)
+    for p in df.attrs.get("stale_staging", []):
+        print(f"removed stale staging {p} (left by an interrupted pull)")
+    if not len(df):
+        print("nothing cached")
+        return 0
+    for r in df.itertuples():
+        status = "ok" if r.ok else f"BROKEN: {r.actual}" if r.expected is None else \
+            f"MISMATCH: expected {r.expected}, got {r.actual}"
+        print(f"{r.name}@{r.revision}: {status}")
+    return 0 if bool(df["ok"].all()) else 1
+
+
+def _rm_args(rm: Parser) -> None:
+    rm.add_argument("name", metavar="NAME")
+
+
+def run_rm(args: argparse.Namespace) -> int:
+    from distillhub.registry.ops import remove
+
+    for p in remove(args.name):
+        print(f"removed {p}")
+    return 0
+
+
+def _push_args(pu: Parser) -> None:
+    pu.add_argument("path", metavar="PATH", help="artifact folder, e.g. distillhub/data/cartpole-2d-k3")
+    pu.add_argument("--to", required=True, metavar="hf://ORG/REPO")
+    pu.add_argument("--token", help="Hugging Face token (default: HF_TOKEN or the saved login)")
+    pu.add_argument("--message", help="commit message")
+
+
+def run_push(args: argparse.Namespace) -> int:
+    from distillhub.registry.ops import push
+
+    repo, rev = push(args.path, args.to, token=args.token, message=args.message)
+    print(f"pushed {args.path} to hf://{repo} at revision {rev}")
+    print(f"pull it with: distillhub pull hf://{repo}@{rev}")
+    return 0
+
+
+LIST = Command(
+    "list", help="list the registered datasets",
+    description="List the datasets of the registry index (cards/): ours (distillhub/...) and the "
+    "paper authors' (rl2sl/...), with task, k, encoder level, source, whether cached, and the "
+    "lambda score recorded in the card.",
+    build=_list_args, run=run_list,
+)
+SEARCH = Command("search", help="search the registry by text",
+                 description="Find registered datasets whose name, task, description or tags contain TEXT.",
+                 build=_search_args, run=run_search)
+SHOW = Command(
+    "show", help="show a dataset's card",
+    description="Print a registered dataset's card: metadata (task, k, learner, provenance, "
+    "source and sha256) and its Markdown body.",
+    build=_show_args, run=run_show,
+)
+PULL = Command(
+    "pull", help="download, verify, convert and cache datasets",
+    description="Resolve NAME (ours first, then the paper's; NAME@version pins), download the "
+    "bytes (or take them from --mirror), verify their sha256, convert legacy files safely, and "
+    "store the artifact atomically in the cache (DISTILLHUB_CACHE). A cached pinned name makes no "
+    "network request. Also takes hf://org/repo@revision.",
+    build=_pull_args, run=run_pull,
+)
+VERIFY = Command(
+    "verify", help="re-hash cached datasets",
+    description="Re-hash the cached copies (all, or those named) against their cards' sha256. "
+    "Exit code 1 if any differs.",
+    build=_verify_args, run=run_verify,
+)
+RM = Command("rm", help="remove a dataset from the cache",
+             description="Delete the cached revisions of NAME (or only NAME@revision).", build=_rm_args, run=run_rm)
+PUSH = Command(
+    "push", help="publish a dataset folder to a Hugging Face dataset repo",
+    description="Upload an artifact folder (dataset.safetensors + README.md card) to a Hugging "
+    "Face dataset repo, creating it if needed, and print the pinned revision to pull it by. "
+    "HF_ENDPOINT selects the server, HF_TOKEN (or --token) authenticates.",
+    build=_push_args, run=run_push,
+)

@@ -1,0 +1,96 @@
+"""``distillhub distill`` (PPMO) and ``distillhub rl`` (the PPO baseline), one sub-command per task family."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from distillhub.commands.base import Command, Parser
+
+# family -> (what it is, an example command), for the built-in families' --help; any other registered
+# family (the generic gymnasium one, a plug-in's) is described by its own `summary`
+FAMILY_HELP = {
+    "cartpole": ("N-D cart-pole", "distillhub distill cartpole --dims 2 --k 3 --time-budget-s 1500"),
+    "atari": ("an ALE game with the paper's preprocessing (alpha_a learners, optional encoder)",
+              "distillhub distill atari --game pong --k 4 --encoder-level 4"),
+    "mujoco": (("a gymnasium MuJoCo environment (Gaussian learners, running observation normalisation "
+                "frozen into the dataset)"), "distillhub distill mujoco --env Reacher-v4 --k 64 --time-budget-s 2700"),
+    "gym": (("any gymnasium environment with a flat Box observation and a Discrete or Box action space "
+             "(MLP learners)"), "distillhub distill gym --env Acrobot-v1 --k 4"),
+}
+
+
+def _add_families(p: Parser, settings: type, *, help_fmt: str, desc_fmt: str, out_default: str) -> None:
+    """One sub-parser per registered task family, each with ``settings``' fields as flags at that family's
+    defaults."""
+    from distillhub.distill.settings import add_settings_arguments
+    from distillhub.families import families
+
+    subparsers = p.add_subparsers(dest="family", required=True, metavar="FAMILY", parser_class=Parser)
+    for fam in families():
+        what, example = FAMILY_HELP.get(fam.name, (fam.summary or fam.name, ""))
+        description = desc_fmt.format(what=what, example=example)
+        f = subparsers.add_parser(fam.name, help=help_fmt.format(what=what),
+                                  description=description if example else description.partition(" Example:")[0])
+        f.add_argument("--out", help=f"run folder (default: {out_default})")
+        f.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+        f.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+        add_settings_arguments(f, settings, family=fam.name)
+
+
+def _distill_args(d: Parser) -> None:
+    from distillhub.distill.settings import PPMOSettings
+
+    _add_families(d, PPMOSettings, help_fmt="distil {what}", desc_fmt="PPMO on {what}. Example: {example}",
+                  out_default="runs/<dataset name>")
+
+
+def _rl_args(r: Parser) -> None:
+    from distillhub.distill.settings import PPOSettings
+
+    _add_families(r, PPOSettings, help_fmt="PPO on {what}", desc_fmt="PPO on {what}.", out_default="runs/ppo-<task>")
+
+
+def run_distill(args: argparse.Namespace) -> int:
+    from distillhub.distill.ppmo import PPMORun
+    from distillhub.distill.settings import PPMOSettings, settings_from_args
+
+    settings = settings_from_args(PPMOSettings, args, family=args.family)
+    run = PPMORun(settings, args.out or "runs/placeholder")
+    if not args.out:
+        run.out = Path("runs") / run.name
+    ds = run.run(resume=args.resume, progress=not args.no_progress)
+    r = ds.card.meta["results"][-1]
+    print(f"{ds.name}: {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± {r['std']:.1f} "
+          f"(meta-epoch {ds.card.meta['provenance']['selected_meta_epoch']} of {run.epoch}); dataset in {run.out / 'dataset'}")
+    return 0
+
+
+def run_rl(args: argparse.Namespace) -> int:
+    from distillhub.distill.ppo import PPORun
+    from distillhub.distill.settings import PPOSettings, settings_from_args
+
+    settings = settings_from_args(PPOSettings, args, family=args.family)
+    run = PPORun(settings, "runs/placeholder")
+    run.out = Path(args.out) if args.out else Path("runs") / f"ppo-{run.task.name}"
+    res = run.run(resume=args.resume, progress=not args.no_progress)
+    where = run.task.label
+    print(f"PPO {where} after {run.epoch} epochs: {res['mean']:.1f} ± {res['std']:.1f} "
+          f"({res['n_learners']} x {res['n_episodes']} episodes, sampled actions); run folder {run.out}")
+    return 0
+
+
+DISTILL = Command(
+    "distill", help="distil a dataset with PPMO",
+    description="Distil a dataset with PPMO (the paper's Algorithm 1; Algorithm 2, encoder rollback, "
+    "on Atari). Writes OUT/checkpoint.pt (every few minutes and on Ctrl-C; continue with --resume), "
+    "OUT/curves.csv and .png, and the dataset artifact OUT/dataset with its card and final evaluation. "
+    "`distillhub distill FAMILY --help` lists the settings and their defaults for that family.",
+    build=_distill_args, run=run_distill,
+)
+RL = Command(
+    "rl", help="train a PPO baseline directly on the environment",
+    description="PPO trained directly on the environment (CleanRL-style defaults), with the same "
+    "network the learners have, for comparison with distillation.",
+    build=_rl_args, run=run_rl,
+)
