@@ -7,9 +7,7 @@ and ``README.md`` (the card). Loading never executes code.
 from __future__ import annotations
 
 import copy
-import hashlib
 import os
-import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +17,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import save_file
 
+from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
 from distillhub.card import CARD_FORMAT, CITATION, Card, parse_card, render_card, results_markdown
 from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
@@ -26,39 +25,8 @@ from distillhub.learners.spec import LearnerSpec
 
 __all__ = ["CARD_FILE", "TENSORS_FILE", "Dataset", "file_problem", "sha256_file"]
 
-TENSORS_FILE = "dataset.safetensors"
-CARD_FILE = "README.md"
 _REQUIRED = ("x", "y", "inner_lr")
 _OPTIONAL = ("y_logstd", "obs_mean", "obs_var")
-
-
-def file_problem(path: str | os.PathLike) -> str | None:
-    """None for a regular file (or a link to one); else what ``path`` is instead, for an error message.
-
-    Checked before a file is opened: a FIFO would block the reader forever and ``/dev/zero`` never ends.
-    """
-    p = Path(path)
-    try:
-        mode = p.stat().st_mode
-    except FileNotFoundError:
-        return f"is a broken link to {os.readlink(p)}" if p.is_symlink() else "is missing"
-    except OSError as exc:
-        return f"cannot be read ({exc.strerror or exc.__class__.__name__})"
-    if stat.S_ISREG(mode):
-        return None
-    kind = ("a folder" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
-            else "a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode)
-            else "a socket" if stat.S_ISSOCK(mode) else "a special file")
-    kind += ", not a regular file"
-    return f"is a link to {os.path.realpath(p)}, {kind}" if p.is_symlink() else f"is {kind}"
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 @dataclass
@@ -317,7 +285,7 @@ def _load_tensors(path: Path, meta: dict[str, Any], task: Task) -> dict[str, tor
     where = f"{path}: not a readable safetensors file"
     try:
         with safe_open(str(path), framework="pt") as f:
-            declared = {key: f.get_slice(key) for key in f.keys()}
+            declared = {key: f.get_slice(key) for key in f.keys()}  # noqa: SIM118 - safe_open is no dict
             for key, sl in declared.items():
                 if sl.get_dtype() != "F32":
                     raise InvalidDatasetError(f"{path}: tensor `{key}` must be float32, got {sl.get_dtype()}", field=key)

@@ -188,8 +188,6 @@ def test_a_changed_copy_in_huggingface_hubs_cache_is_downloaded_again(hub, tmp_p
 
 
 # ------------------------------------------------------------------------------------------ startup
-@pytest.mark.xfail(strict=True, reason="distillhub.dataset (its file names) imports torch at module level; "
-                   "the registry's own modules import it only inside functions")
 def test_list_search_show_import_neither_torch_nor_scipy():
     script = textwrap.dedent("""
         import importlib.abc, sys
@@ -206,3 +204,24 @@ def test_list_search_show_import_neither_torch_nor_scipy():
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, cwd=ROOT,
                           check=False)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["list"], ["search", "centipede"], ["show", "distillhub/cartpole-2d-k3"],
+                                  ["distill", "gym", "--help"]])
+def test_the_cli_answers_with_torch_and_scipy_unimportable(argv):
+    script = textwrap.dedent("""
+        import importlib.abc, sys
+        class Refuse(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] in ("torch", "scipy"):
+                    raise ImportError(name + " must not be imported")
+        sys.meta_path.insert(0, Refuse())
+        from distillhub.cli import main
+        sys.exit(main(sys.argv[1:]))
+    """)
+    proc = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    expected = {"--help": "distillhub eval", "list": "distillhub/cartpole-2d-k3", "search": "rl2sl/centipede-k10",
+                "show": "cartpole-2d", "distill": "--env"}[argv[0]]
+    assert expected in proc.stdout

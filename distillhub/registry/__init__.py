@@ -47,7 +47,8 @@ def load_dataset(name_or_path: str | os.PathLike, *, mirror: str | os.PathLike |
     """Load a dataset from a bundled name (``cartpole-2d-k3``), a registered name (pulled into the
     cache on first use), ``hf://org/repo@rev``, an artifact folder, or an authors' legacy ``.pt``
     file (converted in memory, safely)."""
-    from distillhub.dataset import Dataset, file_problem
+    from distillhub.artifact import file_problem
+    from distillhub.dataset import Dataset
     from distillhub.registry.legacy import LEGACY_SUFFIXES, import_legacy
 
     text = str(name_or_path)

@@ -21,7 +21,6 @@ import torch
 from distillhub.card import parse_card
 from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset, file_problem, sha256_file
 from distillhub.envs.tasks import ATARI_ACTIONS, MUJOCO_V4, Task, parse_task
-from distillhub.families import get_family
 from distillhub.errors import (
     DatasetNotFoundError,
     DistillhubError,
@@ -29,6 +28,7 @@ from distillhub.errors import (
     OutputExistsError,
     UnsafeFileError,
 )
+from distillhub.families import get_family
 
 __all__ = ["LEGACY_SUFFIXES", "import_legacy", "known_upstream", "safe_torch_load", "save_imported"]
 
@@ -167,7 +167,7 @@ def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None, 
 def _encoder_tensors(raw: dict[str, torch.Tensor], path: Path) -> dict[str, torch.Tensor]:
     out = {}
     for key, value in raw.items():
-        stem = key[len("convs."):] if key.startswith("convs.") else key
+        stem = key.removeprefix("convs.")
         idx, _, kind = stem.partition(".")
         if not idx.isdigit() or int(idx) % 2 or int(idx) > 4 or kind not in ("weight", "bias"):
             raise InvalidDatasetError(f"{path}: unexpected encoder key `{key}` (expected 0.weight, 2.bias, convs.4.weight, ...)",

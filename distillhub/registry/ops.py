@@ -233,7 +233,8 @@ def push(path: str | os.PathLike, to: str, *, token: str | None = None, message:
     """Publish a dataset folder to a Hugging Face dataset repo; returns (repo, pinned commit)."""
     if not to.startswith("hf://"):
         raise DistillhubError(f"--to must be hf://org/repo, got `{to}`")
-    from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset
+    from distillhub.artifact import CARD_FILE, TENSORS_FILE
+    from distillhub.dataset import Dataset
 
     repo, _ = parse_hf(to)
     folder = Path(path)

@@ -87,7 +87,7 @@ def check_tensors(art: Path, sha: str, label: str) -> None:
 
 def cache_entry(key: str, revision: str) -> Path | None:
     """The cache entry of ``key`` at ``revision`` when it holds a dataset.safetensors, else None."""
-    from distillhub.dataset import TENSORS_FILE
+    from distillhub.artifact import TENSORS_FILE
 
     path = cache.entry_dir(key, revision)
     return path if (path / TENSORS_FILE).is_file() else None

@@ -21,7 +21,7 @@ class FolderSource(CardSource):
         return path if path.is_absolute() else (self.entry.path.parent / path).resolve()
 
     def fetch(self, target: Target, art: Path, *, scratch: Path, mirror: Path | None, progress: bool) -> Target:
-        from distillhub.dataset import CARD_FILE, TENSORS_FILE
+        from distillhub.artifact import CARD_FILE, TENSORS_FILE
 
         folder = self.folder()
         copy_verified(folder / TENSORS_FILE, art / TENSORS_FILE, target.sha256)

@@ -113,7 +113,7 @@ def hf_download(repo: str, filename: str, dest: Path, sha256: str | None, *, rev
 def download_artifact(repo: str, revision: str | None, art: Path, sha: str | None) -> str | None:
     """dataset.safetensors and README.md of ``repo`` at ``revision`` into ``art`` (and the card's preview
     picture where the card embeds it); returns the commit they came from."""
-    from distillhub.dataset import CARD_FILE, TENSORS_FILE
+    from distillhub.artifact import CARD_FILE, TENSORS_FILE
     from distillhub.plots import PREVIEW_FILE
 
     commit = hf_download(repo, TENSORS_FILE, art / TENSORS_FILE, sha, revision=revision)
@@ -176,8 +176,8 @@ class HfRepoSource:
         return cache_entry(self.key, revision) if revision is not None else None
 
     def fetch(self, target: Target, art: Path, *, scratch: Path, mirror: Path | None, progress: bool) -> Target:
+        from distillhub.artifact import CARD_FILE
         from distillhub.card import parse_card
-        from distillhub.dataset import CARD_FILE
 
         commit = download_artifact(self.repo, target.revision, art, None)
         card = parse_card((art / CARD_FILE).read_text(encoding="utf-8"), source=f"hf://{self.repo}/{CARD_FILE}")

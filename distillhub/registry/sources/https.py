@@ -45,7 +45,7 @@ class HttpsSource(CardSource):
                                           f"bytes, got {size!r}", field=f"source.files[{i}].bytes")
 
     def fetch(self, target: Target, art: Path, *, scratch: Path, mirror: Path | None, progress: bool) -> Target:
-        from distillhub.dataset import CARD_FILE, TENSORS_FILE
+        from distillhub.artifact import CARD_FILE, TENSORS_FILE
 
         for f in self.spec["files"]:
             name = {"tensors": TENSORS_FILE, "card": CARD_FILE}.get(f["role"], Path(f["url"]).name)
@@ -61,7 +61,7 @@ class LegacySource(HttpsSource):
 
     def fetch(self, target: Target, art: Path, *, scratch: Path, mirror: Path | None, progress: bool) -> Target:
         from distillhub import __version__
-        from distillhub.dataset import TENSORS_FILE
+        from distillhub.artifact import TENSORS_FILE
         from distillhub.registry.legacy import import_legacy
 
         files = {}

@@ -80,7 +80,7 @@ def copy_verified(src: Path, dest: Path, sha256: str | None, *, label: str | Non
                   size: int | None = None) -> Path:
     """Copy ``src`` to ``dest`` verifying ``sha256``; refuse a source that is not a regular file (a FIFO
     would block, ``/dev/zero`` never ends) or that is larger than the recorded ``size`` allows."""
-    from distillhub.dataset import file_problem
+    from distillhub.artifact import file_problem
 
     label = label or str(src)
     problem = file_problem(src)
