@@ -6,11 +6,15 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
 
 from distillhub.evaluate.rollout import sample_actions
+
+if TYPE_CHECKING:
+    from distillhub.protocols import TrainEnv
 
 __all__ = ["EpisodeTracker", "Rollout", "autocast", "clipped_surrogate", "collect_rollout", "gae", "mlp_critic"]
 
@@ -94,7 +98,7 @@ class Rollout:
 def collect_rollout(
     policy: Callable[[torch.Tensor], torch.Tensor],
     critic: nn.Module,
-    env,
+    env: TrainEnv,
     obs: torch.Tensor,
     n_steps: int,
     generator: torch.Generator,
@@ -106,8 +110,8 @@ def collect_rollout(
     policy_value: Callable | None = None,
     reward_clip: float = 0.0,
 ) -> tuple[Rollout, torch.Tensor]:
-    """Run ``n_steps`` in the auto-resetting batched ``env`` from ``obs``; return the rollout
-    (with GAE advantages) and the observation to continue from.
+    """Run ``n_steps`` in the auto-resetting batched ``env`` (a :class:`~distillhub.protocols.TrainEnv`) from
+    ``obs``; return the rollout (with GAE advantages) and the observation to continue from.
 
     ``sample(out, generator) -> (action, logp)`` turns the policy's output into actions
     (default: categorical over logits). A truncated episode (step or return cap reached)

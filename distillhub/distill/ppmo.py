@@ -282,7 +282,7 @@ class PPMORun:
 
     # ------------------------------------------------------------------ driver
     def _norm_stats(self) -> dict[str, torch.Tensor]:
-        norm = getattr(self.env, "norm", None)
+        norm = self.env.norm  # None unless the family normalises observations (MuJoCo)
         if norm is None:
             return {}
         return {"obs_mean": norm.mean.float().clone(), "obs_var": norm.var.float().clone()}

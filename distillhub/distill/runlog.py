@@ -7,13 +7,17 @@ import os
 import platform
 import signal
 import subprocess
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
 from distillhub.errors import DistillhubError
+
+if TYPE_CHECKING:
+    from distillhub.protocols import Run
 
 __all__ = ["PhaseClock", "save_checkpoint", "load_checkpoint", "write_curves", "plot_curves", "hardware", "code_version", "sigterm_as_interrupt",
            "write_run_summary"]
@@ -128,13 +132,15 @@ def sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, old)
 
 
-def drive(run, *, total: int, desc: str, counter: str, step, evaluate, postfix, progress: bool) -> None:
+def drive(run: Run, *, total: int, desc: str, counter: str, step: Callable[[], dict[str, Any]],
+          evaluate: Callable[[], float], postfix: Callable[[dict[str, Any]], dict[str, Any]], progress: bool) -> None:
     """The training loop PPMO and PPO share: budgets, periodic evaluation, progress, checkpoints.
 
-    ``run`` has ``s`` (settings), ``epoch``, ``elapsed``, ``history``, ``checkpoint()`` and
-    ``checkpoint_path``; ``step()`` does one (meta-)epoch and returns its curve row; ``evaluate()``
-    returns the periodic score; ``postfix(row)`` the progress bar's fields. Ctrl-C or SIGTERM writes
-    a checkpoint and raises a :class:`DistillhubError` saying how to resume.
+    ``run`` is a :class:`distillhub.protocols.Run` (settings ``s`` with the budgets, ``epoch``,
+    ``elapsed``, ``history``, ``checkpoint()``, ``checkpoint_path``); ``step()`` does one (meta-)epoch
+    and returns its curve row; ``evaluate()`` returns the periodic score; ``postfix(row)`` the progress
+    bar's fields. Ctrl-C or SIGTERM writes a checkpoint and raises a :class:`DistillhubError` saying how
+    to resume.
     """
     from tqdm.auto import tqdm
     import time
@@ -171,7 +177,7 @@ def drive(run, *, total: int, desc: str, counter: str, step, evaluate, postfix, 
     run.checkpoint()
 
 
-def start(run, *, resume: bool) -> None:
+def start(run: Run, *, resume: bool) -> None:
     """Load the checkpoint on ``--resume``; refuse to overwrite an existing run otherwise."""
     if resume:
         run.load_state_dict(load_checkpoint(run.checkpoint_path))
@@ -181,7 +187,7 @@ def start(run, *, resume: bool) -> None:
     run.out.mkdir(parents=True, exist_ok=True)
 
 
-def write_run_summary(run, *, algorithm: str, result: dict[str, Any], datapoints: int, extra: dict[str, Any] | None = None) -> Path:
+def write_run_summary(run: Run, *, algorithm: str, result: dict[str, Any], datapoints: int, extra: dict[str, Any] | None = None) -> Path:
     """``OUT/run.json``: what Tables 2-4 read from a run (settings, cost, final result, hardware)."""
     import dataclasses
     import json

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from distillhub.envs.vector import VectorEpisodes
+from distillhub.envs.vector import EpisodeBatch
 from distillhub.errors import DistillhubError
 
 __all__ = ["PAPER_SETTINGS", "PIPELINES", "BatchedAtari", "EmulatorPart", "ale_game_id", "make_reference_env"]
@@ -68,7 +68,7 @@ class EmulatorPart:
     env: Any
 
 
-class BatchedAtari(VectorEpisodes):
+class BatchedAtari(EpisodeBatch):
     """``batch_shape`` Atari episodes (one per emulator) advanced together, through ale-py's
     ``AtariVectorEnv`` (``pipeline="ale-vector"``) or gymnasium's reference wrappers
     (``pipeline="gymnasium"``); ``max_steps`` counts agent steps.
@@ -84,12 +84,15 @@ class BatchedAtari(VectorEpisodes):
     ``SyncVectorEnv`` that steps in ``recv``: its Python wrappers hold the GIL, so a second part
     stepped in a second thread would not run alongside the first one's CNN (measured slower)."""
 
+    parts: list[EmulatorPart]
+
     def __init__(self, game: str, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int = 27_000,
                  num_threads: int = 0, noop_max: int = 30, pipeline: str = "ale-vector") -> None:
         if pipeline not in PIPELINES:
             raise DistillhubError(f"unknown Atari pipeline `{pipeline}`; known: {', '.join(PIPELINES)}")
         super().__init__(batch_shape, device=device, max_steps=max_steps)
         self.pipeline = pipeline
+        self._obs: torch.Tensor | None = None  # the parts' observations joined, once asked for
         if pipeline == "gymnasium":
             import gymnasium as gym
 

@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from distillhub.envs.vector import EpisodeBatch
 from distillhub.families.cartpole import ENV_ID
 
 __all__ = ["CartPolePhysics", "NDCartPoleEnv", "BatchedNDCartPole", "ENV_ID"]
@@ -125,12 +126,16 @@ class NDCartPoleEnv(gym.Env):
         return self.state.astype(np.float32), 1.0, terminated, truncated, {}
 
 
-class BatchedNDCartPole:
+class BatchedNDCartPole(EpisodeBatch):
     """``batch_shape`` independent N-D cart-pole episodes advanced together in float64 torch tensors.
 
     Episodes never auto-reset: once done, an episode keeps its final state, earns no more reward
-    and reports ``done`` until :meth:`reset` (or :meth:`reset_done`) starts it again.
+    and reports ``done`` until :meth:`reset` (or :meth:`reset_done`) starts it again. Pure torch, so the
+    episodes can be permuted (:meth:`reorder`) and there is nothing to close.
     """
+
+    supports_reorder = True
+    max_steps: int
 
     def __init__(
         self,
@@ -140,15 +145,11 @@ class BatchedNDCartPole:
         device: torch.device | str = "cpu",
         max_steps: int = PHYSICS.max_steps,
     ) -> None:
+        super().__init__(batch_shape, device=device, max_steps=max_steps)
         self.dims = int(dims)
-        self.batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
-        self.device = torch.device(device)
-        self.max_steps = max_steps
         self.n_actions = 2 * self.dims
         self.obs_dim = 4 * self.dims
         self.state = torch.zeros(*self.batch_shape, self.dims, 4, dtype=torch.float64, device=self.device)
-        self.steps = torch.zeros(self.batch_shape, dtype=torch.long, device=self.device)
-        self.done = torch.ones(self.batch_shape, dtype=torch.bool, device=self.device)
         # force per action: [2N, N]
         table = torch.zeros(self.n_actions, self.dims, dtype=torch.float64)
         for a in range(self.n_actions):

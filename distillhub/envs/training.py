@@ -3,24 +3,29 @@
 The evaluator's batches play one episode per slot; training wants the opposite: every slot
 keeps playing, a finished episode is replaced by a fresh one at once, and the whole state
 (physics, step counters, normaliser) goes into a checkpoint so that ``--resume`` continues bit
-for bit. All training environments share one interface::
+for bit. All training environments share one interface (:class:`distillhub.protocols.TrainEnv`)::
 
     obs = env.reset(generator)
     next_obs, reward, terminated, truncated = env.step(actions)   # next_obs: the step's own result
     obs = env.reset_done(terminated | truncated, generator)      # finished slots start afresh
     state = env.get_state(); env.set_state(state)
+    env.norm                                                     # the running normaliser, or None
+    env.close()
 """
 
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from distillhub.envs.mujoco import RunningNorm
 from distillhub.errors import DistillhubError
+
+if TYPE_CHECKING:
+    from distillhub.protocols import TrainEnv
 
 __all__ = ["CartPoleTrainEnv", "MuJoCoTrainEnv", "AtariTrainEnv", "make_train_env"]
 
@@ -31,6 +36,8 @@ def _seed(generator: torch.Generator) -> int:
 
 class CartPoleTrainEnv:
     """The batched torch N-D cart-pole (which already auto-resets per slot) behind the common interface."""
+
+    norm: RunningNorm | None = None  # raw observations
 
     def __init__(self, dims: int, n_envs: int) -> None:
         from distillhub.envs.cartpole import BatchedNDCartPole
@@ -179,6 +186,8 @@ class AtariTrainEnv:
     own RNG, which the state carries. Episodes are truncated by the emulator at 108,000 frames
     (27,000 agent steps), as ``NoFrameskip-v4`` does."""
 
+    norm: RunningNorm | None = None  # frames scaled to [0, 1], not normalised
+
     def __init__(self, game: str, n_envs: int, *, noop_max: int = 30) -> None:
         from distillhub.envs.atari import make_reference_env
 
@@ -254,6 +263,6 @@ class AtariTrainEnv:
             e.close()
 
 
-def make_train_env(task, n_envs: int):
+def make_train_env(task, n_envs: int) -> TrainEnv:
     """The training environment of ``task`` (a :class:`distillhub.envs.tasks.Task`), from its family."""
     return task.impl.train_env(task, n_envs)

@@ -1,30 +1,81 @@
-"""One episode per slot over a gymnasium-style vector env (Atari, MuJoCo).
+"""The evaluator's batches of episodes: one episode per slot, none restarted until the next ``reset``.
 
-The emulators auto-reset; these batches ignore that: once a slot's episode ends it stays
-``done`` and earns nothing, so the evaluator accounts for each episode exactly once even
-when episodes end at different times. ``max_steps`` truncates every episode.
+:class:`EpisodeBatch` is what every batch shares (the :class:`distillhub.protocols.BatchedEnv` contract:
+shape, device, ``done`` and step counters, and the defaults of an env that cannot permute its episodes
+and has no emulator parts). Its kinds: ``BatchedNDCartPole``, pure torch physics that can permute its
+episodes; ``BatchedAtari``, emulators in parts that step on their own; and :class:`VectorEpisodes`, one
+gymnasium-style vector env (``BatchedMuJoCo``, the gym family's batches).
+
+The emulators auto-reset; these batches ignore that: once a slot's episode ends it stays ``done`` and
+earns nothing, so the evaluator accounts for each episode exactly once even when episodes end at
+different times. ``max_steps`` truncates every episode.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 import torch
 
-__all__ = ["VectorEpisodes"]
+if TYPE_CHECKING:
+    from distillhub.protocols import EnvPart, StepResult
+
+__all__ = ["EpisodeBatch", "VectorEpisodes"]
 
 
-class VectorEpisodes:
-    """Base class: subclasses set ``self.env`` and implement ``_to_obs`` and ``_to_actions``."""
+class EpisodeBatch(ABC):
+    """``batch_shape`` episodes, one per slot, advanced together (see :class:`distillhub.protocols.BatchedEnv`).
 
-    supports_reorder = False  # emulators cannot be permuted, so the rollout never compacts them
+    Subclasses implement :meth:`reset`, :meth:`step` and :meth:`observation`; one that can permute its
+    episodes sets ``supports_reorder = True`` and implements :meth:`reorder`, one whose emulators step in
+    groups on their own sets ``parts`` (and is a :class:`distillhub.protocols.PipelinedEnv`), one that holds
+    emulators releases them in :meth:`close`.
+    """
 
-    def __init__(self, batch_shape: tuple[int, ...] | int, *, device="cpu", max_steps: int | None = None) -> None:
+    supports_reorder: bool = False
+    parts: Sequence[EnvPart] = ()
+
+    def __init__(self, batch_shape: tuple[int, ...] | int, *, device: torch.device | str = "cpu",
+                 max_steps: int | None = None) -> None:
         self.batch_shape = (batch_shape,) if isinstance(batch_shape, int) else tuple(batch_shape)
         self.n_envs = int(np.prod(self.batch_shape))
         self.device = torch.device(device)
         self.max_steps = max_steps
         self.done = torch.ones(self.batch_shape, dtype=torch.bool, device=self.device)
         self.steps = torch.zeros(self.batch_shape, dtype=torch.long, device=self.device)
+
+    @abstractmethod
+    def reset(self, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Start every slot's episode; the observations."""
+
+    @abstractmethod
+    def step(self, actions: torch.Tensor) -> StepResult:
+        """Returns ``(obs, reward, terminated, truncated)``; finished slots get reward 0."""
+
+    @abstractmethod
+    def observation(self) -> torch.Tensor:
+        """The latest observations, ``[*batch_shape, *obs]``."""
+
+    def reorder(self, index: torch.Tensor) -> None:
+        """Permute the episodes along the last batch axis; only where ``supports_reorder``."""
+        raise NotImplementedError(f"{type(self).__name__} cannot permute its episodes (supports_reorder is False)")
+
+    def close(self) -> None:
+        """Release the emulators; nothing to do here."""
+
+
+class VectorEpisodes(EpisodeBatch):
+    """One episode per slot over a gymnasium-style vector env: subclasses set ``self.env`` and implement
+    ``_to_obs`` and ``_to_actions``. Emulators cannot be permuted, so the rollout never compacts them."""
+
+    env: Any
+
+    def __init__(self, batch_shape: tuple[int, ...] | int, *, device: torch.device | str = "cpu",
+                 max_steps: int | None = None) -> None:
+        super().__init__(batch_shape, device=device, max_steps=max_steps)
         self._obs: torch.Tensor | None = None
 
     def _to_obs(self, raw) -> torch.Tensor:

@@ -136,8 +136,7 @@ def score_policies(
     try:
         returns = run_episodes(policy, env, generator, on_step=on_step, **({"sample": sample} if sample else {}))
     finally:
-        if hasattr(env, "close"):
-            env.close()
+        env.close()
     means = returns.mean(dim=1)
     return torch.where(bad.to(means.device), torch.full_like(means, float("nan")), means)
 

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
+from typing import TYPE_CHECKING, cast
 
 import torch
+
+if TYPE_CHECKING:
+    from distillhub.protocols import BatchedEnv, PipelinedEnv
 
 __all__ = ["run_episodes", "sample_actions"]
 
@@ -22,7 +26,7 @@ def gumbel_argmax(logits: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
 
 def run_episodes(
     policy: Callable[[torch.Tensor], torch.Tensor],
-    env,
+    env: BatchedEnv,
     generator: torch.Generator,
     *,
     on_step: Callable[[int, int], None] | None = None,
@@ -38,17 +42,18 @@ def run_episodes(
     come first (a learner's score is the mean over its episodes, so order is irrelevant) and the
     forward pass only sees the running columns. ``on_step(t, running)`` reports progress.
 
-    An env with emulator ``parts`` that step on their own (``BatchedAtari``) is pipelined: one part's
+    An env with two or more emulator ``parts`` that step on their own (a :class:`~distillhub.protocols.PipelinedEnv`,
+    ``BatchedAtari``) is pipelined: one part's
     actions are computed while the other parts' emulators run (see ``_run_pipelined``). That needs
     the default ``sample`` and, where the parts are blocks of policies, ``policy_rows(obs, rows)``:
     the policies ``rows`` alone on their observations. The uniforms of a step are drawn for every slot
     at once, in the same order as the plain loop, so the returns are the same, bit for bit where a
     slot's logits do not depend on which other slots share the call (``CNNBatch.forward_rows``).
     """
-    parts = getattr(env, "parts", None) or []
+    parts = env.parts
     if len(parts) > 1 and sample is sample_actions and (policy_rows is not None or all(p.axis == 1 for p in parts)):
-        return _run_pipelined(policy, policy_rows, env, generator, on_step)
-    if not getattr(env, "supports_reorder", True):
+        return _run_pipelined(policy, policy_rows, cast("PipelinedEnv", env), generator, on_step)  # parts: pipelined
+    if not env.supports_reorder:
         compact_every = 0
     obs = env.reset(generator)
     n, m = env.batch_shape
@@ -81,7 +86,7 @@ def run_episodes(
     return returns
 
 
-def _run_pipelined(policy, policy_rows, env, generator: torch.Generator, on_step) -> torch.Tensor:
+def _run_pipelined(policy, policy_rows, env: PipelinedEnv, generator: torch.Generator, on_step) -> torch.Tensor:
     """``run_episodes`` over the emulator ``parts`` of ``env``, in this one thread: each part's actions
     are computed and sent in turn, so the CNN of one part runs while the other parts' emulators step
     in their C++ threads (``send`` returns at once; ``recv`` waits). Torch runs on one thread here,

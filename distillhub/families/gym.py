@@ -182,6 +182,8 @@ class GymTrainEnv:
     restores classic-control environments exactly; an environment without a ``state`` array (Box2D)
     resumes with fresh episodes, and the run says so."""
 
+    norm = None  # raw observations (distillhub.protocols.TrainEnv.norm)
+
     def __init__(self, task, n_envs: int) -> None:
         made = [_make(task.env_id) for _ in range(n_envs)]
         self.task = task

@@ -136,7 +136,8 @@ def _shapes(n_actions: int) -> list[tuple[str, tuple[int, ...]]]:
 
 @dataclass
 class CNNBatch:
-    """``n`` alpha_a learners above a frozen encoder of ``level`` layers."""
+    """``n`` alpha_a learners above a frozen encoder of ``level`` layers (a :class:`distillhub.protocols.Learners`;
+    one stack, so ``order`` is the identity and :meth:`unsort` returns its input)."""
 
     specs: list[LearnerSpec]
     params: tuple[torch.Tensor, ...]
@@ -150,6 +151,10 @@ class CNNBatch:
     @property
     def order(self) -> torch.Tensor:
         return torch.arange(self.n)
+
+    @property
+    def device(self) -> torch.device:
+        return self.params[0].device
 
     @property
     def act(self) -> str:

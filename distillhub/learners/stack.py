@@ -160,6 +160,7 @@ class LearnerBatch:
 
     ``order[i]`` is the original position of the i-th learner in stack order; a forward pass
     takes inputs and returns outputs in stack order, and :meth:`unsort` restores the caller's order.
+    (The evaluator's contract for it: :class:`distillhub.protocols.Learners`.)
     """
 
     stacks: list[MLPStack]
@@ -172,6 +173,10 @@ class LearnerBatch:
     @property
     def specs(self) -> list[LearnerSpec]:
         return [s for st in self.stacks for s in st.specs]
+
+    @property
+    def device(self) -> torch.device:
+        return self.stacks[0].params[0].device
 
     @classmethod
     def init(
@@ -230,6 +235,14 @@ class LearnerBatch:
         out = torch.empty_like(values)
         out[self.order.to(values.device)] = values
         return out
+
+    def cast(self, dtype: torch.dtype) -> LearnerBatch:
+        """These learners for inference in ``dtype``: the batch itself in its own dtype (float32). MLP
+        learners play in float32 only (their families' ``precisions``), so any other dtype is refused."""
+        own = self.stacks[0].params[0].dtype
+        if dtype != own:
+            raise ValueError(f"MLP learners play in {own}, not {dtype} (bfloat16 play is for the Atari CNN)")
+        return self
 
 
 def _concat(stacks: list[MLPStack]) -> MLPStack:
