@@ -403,6 +403,7 @@ def flat_figure(ds: Dataset, cap: int) -> Figure:
     fig.colorbar(im, ax=ax_x, label="state", pad=0.01).ax.tick_params(labelsize=_FONT - 2)
     ax_x.set_xticks(range(d), [f"obs[{i}]" for i in range(d)], rotation=90, fontsize=_FONT - 2)
     ax_x.set_ylabel("instance", fontsize=_FONT)
+    ax_x.set_yticks(range(n))
     im = ax_y.imshow(probs, cmap="Greens", vmin=0, vmax=1, aspect="auto", interpolation="nearest")
     fig.colorbar(im, ax=ax_y, label="action probability softmax(y)", pad=0.02).ax.tick_params(labelsize=_FONT - 2)
     ax_y.set_xticks(range(a), [f"a{j}" for j in range(a)], fontsize=_FONT - 2)
