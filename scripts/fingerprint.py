@@ -40,7 +40,7 @@ def cells(quick: bool) -> None:
     for name in names:
         try:
             ds = load(name)
-        except Exception as exc:  # an authors' file not in the mirror
+        except Exception as exc:  # noqa: BLE001 - an authors' file not in the mirror: report it and go on
             print(f"{name:42s} unavailable ({type(exc).__name__})")
             continue
         fam = ds.task.env_id
@@ -77,7 +77,7 @@ def runs() -> None:
     for label, cls, s in cases:
         with tempfile.TemporaryDirectory() as tmp:
             run = cls(s, Path(tmp) / "run")
-            out = run.run(resume=False, progress=False)
+            run.run(resume=False, progress=False)
             tensors = run.data.tensors() if hasattr(run, "data") else {k: p for k, p in enumerate(run.params)}
             print(f"{label:42s} {digest(*tensors.values())}")
 

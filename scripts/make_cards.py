@@ -42,7 +42,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--reference", type=Path, default=ROOT.parent / "shared/reference/rl-to-sl-2025")
     args = ap.parse_args()
-    manifest = {r["path"]: r for r in csv.DictReader(open(args.reference / "MANIFEST.tsv"), delimiter="\t")}
+    with open(args.reference / "MANIFEST.tsv") as f:
+        manifest = {r["path"]: r for r in csv.DictReader(f, delimiter="\t")}
 
     for short in bundled_names():
         ds = Dataset.load(bundled_path(short))

@@ -111,7 +111,7 @@ class _Server(http.server.ThreadingHTTPServer):
     allow_reuse_address = True
     block_on_close = False
 
-    def __init__(self, handler_cls: type, owner: "_BaseServer"):
+    def __init__(self, handler_cls: type, owner: _BaseServer):
         self.owner = owner
         self._conn_lock = threading.Lock()
         self._conns: set[socket.socket] = set()
@@ -431,7 +431,7 @@ class FileServer(_BaseServer):
 
 
 class _Commit:
-    __slots__ = ("sha", "parent", "summary", "description", "files", "date")
+    __slots__ = ("date", "description", "files", "parent", "sha", "summary")
 
     def __init__(self, sha: str, parent: str | None, summary: str, description: str, files: dict[str, str], date: str):
         self.sha, self.parent, self.summary, self.description = sha, parent, summary, description
@@ -453,8 +453,7 @@ class _Repo:
 
     def resolve(self, revision: str | None) -> str | None:
         rev = revision or "main"
-        if rev.startswith("refs/heads/"):
-            rev = rev[len("refs/heads/") :]
+        rev = rev.removeprefix("refs/heads/")
         if rev in self.refs:
             return self.refs[rev]
         if _SHA_RE.fullmatch(rev) and rev in self.commits:
@@ -472,7 +471,7 @@ class _Repo:
         }
 
     @classmethod
-    def from_json(cls, d: dict) -> "_Repo":
+    def from_json(cls, d: dict) -> _Repo:
         repo = cls(d["repo_type"], d["repo_id"], d["private"], d["created_at"])
         repo.refs = dict(d["refs"])
         for c in d["commits"]:
@@ -585,8 +584,7 @@ class _HubStore:
     ) -> str:
         """Apply ``operations`` ((kind, path, oid): kind in 'add', 'delete_file', 'delete_folder') on ``branch``."""
         with self.lock:
-            if branch.startswith("refs/heads/"):
-                branch = branch[len("refs/heads/") :]
+            branch = branch.removeprefix("refs/heads/")
             if branch not in repo.refs:
                 if repo.resolve(branch) is not None:
                     raise _HttpError(400, f"Cannot commit to a commit id, only to a branch: {branch}")
@@ -653,7 +651,7 @@ class _HubHandler(_BaseHandler):
         self._dispatch()
 
     @property
-    def hub(self) -> "HubServer":
+    def hub(self) -> HubServer:
         return self.server.owner  # type: ignore[return-value]
 
     @property
@@ -678,7 +676,7 @@ class _HubHandler(_BaseHandler):
             self._send_error(err)
         except (BrokenPipeError, ConnectionResetError):
             pass
-        except Exception as exc:  # a bug in the server: answer 500 rather than hang the client
+        except Exception as exc:  # noqa: BLE001 - a bug in the server: answer 500 rather than hang the client
             self._send_error(_HttpError(500, f"test hub server error: {type(exc).__name__}: {exc}"))
 
     # -- helpers

@@ -7,7 +7,7 @@ import torch
 pytest.importorskip("ale_py")
 pytest.importorskip("cv2")
 
-from distillhub.envs.atari import BatchedAtari, make_reference_env  # noqa: E402
+from distillhub.envs.atari import BatchedAtari, make_reference_env
 
 
 @pytest.mark.parametrize("game", ["Pong", "Centipede"])
@@ -23,7 +23,7 @@ def test_vector_env_matches_gymnasium_reference_frames(game, capsys):
     r_total = f_total = 0.0
     for t in range(120):
         a = int(rng.integers(ref.action_space.n))
-        r_obs, r_rew, r_term, r_trunc, _ = ref.step(a)
+        r_obs, r_rew, r_term, _r_trunc, _ = ref.step(a)
         f_obs, f_rew, f_term, _ = fast.step(torch.tensor([a]))
         r_total += r_rew
         f_total += float(f_rew[0])

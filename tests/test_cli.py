@@ -11,7 +11,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cli(*args, cwd=ROOT):
-    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=600, cwd=cwd)
+    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=600,
+                          cwd=cwd, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
 
@@ -54,7 +55,7 @@ def test_table_command_writes_results(tmp_path):
 
 def test_nas_example_prints_a_ranking():
     proc = subprocess.run([sys.executable, "examples/nas_random_search.py", "--candidates", "4", "--episodes", "3"],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+                          capture_output=True, text=True, cwd=ROOT, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stdout.splitlines()[2:] if line.strip()[:1].isdigit()]
     assert len(lines) == 4

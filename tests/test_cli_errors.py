@@ -83,7 +83,8 @@ def _env():
 
 def _run(argv, cwd):
     return subprocess.run(
-        [sys.executable, "-m", "distillhub", *argv], cwd=cwd, env=_env(), capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "distillhub", *argv], cwd=cwd, env=_env(), capture_output=True, text=True, timeout=120,
+        check=False,
     )
 
 
@@ -92,7 +93,7 @@ def _fork_server(jobs, cwd):
     out.mkdir()
     proc = subprocess.run(
         [sys.executable, "-c", FORK_SERVER, json.dumps(jobs), str(out)],
-        cwd=cwd, env=_env(), capture_output=True, text=True, timeout=180,
+        cwd=cwd, env=_env(), capture_output=True, text=True, timeout=180, check=False,
     )
     assert proc.returncode == 0, proc.stderr
     return {

@@ -5,6 +5,7 @@ from __future__ import annotations
 import builtins
 import copy
 import hashlib
+import math
 import pickle
 import random
 
@@ -109,7 +110,7 @@ def test_non_finite_values_rejected_on_construction(key, bad):
     with pytest.raises(InvalidDatasetError) as info:
         make_dataset(**tensors)
     assert info.value.field == key
-    assert f"`{key}`" in str(info.value) and ("NaN" if bad != bad else "Inf") in str(info.value)
+    assert f"`{key}`" in str(info.value) and ("NaN" if math.isnan(bad) else "Inf") in str(info.value)
 
 
 def test_nan_in_saved_file_rejected_on_load(tmp_path):
@@ -212,8 +213,8 @@ def _manual_step(module, ds):
 def _assert_same_params(a, b, atol=1e-6):
     pa, pb = dict(a.named_parameters()), dict(b.named_parameters())
     assert pa.keys() == pb.keys()
-    for n in pa:
-        torch.testing.assert_close(pa[n], pb[n], rtol=0, atol=atol, msg=n)
+    for n, p in pa.items():
+        torch.testing.assert_close(p, pb[n], rtol=0, atol=atol, msg=n)
 
 
 def test_train_module_matches_manual_sgd_step():

@@ -19,7 +19,8 @@ TINY = ["--dims", "1", "--n-steps", "16", "--n-envs", "4", "--minibatch", "32", 
 
 
 def _cli(*args, check=True, **kw):
-    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=300, **kw)
+    proc = subprocess.run([sys.executable, "-m", "distillhub", *args], capture_output=True, text=True, timeout=300,
+                          check=False, **kw)
     if check:
         assert proc.returncode == 0, proc.stderr[-3000:]
     return proc

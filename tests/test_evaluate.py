@@ -43,9 +43,10 @@ def test_same_seed_same_table_bit_for_bit(cp2d):
 
 def test_batched_scores_equal_learners_scored_one_at_a_time(cp2d):
     """The batch of mixed widths must give each learner the score it gets alone."""
+    import torch
+
     from distillhub.learners.spec import LearnerSpec
     from distillhub.learners.stack import LearnerBatch
-    import torch
 
     specs = [LearnerSpec(h=40), LearnerSpec(h=200), LearnerSpec(L=1, h=64)]
     batch = cp2d.train(LearnerBatch.init(specs, 8, 4, torch.Generator().manual_seed(0)))

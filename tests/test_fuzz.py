@@ -465,9 +465,9 @@ def check_table_definition(text, raw):
                 for entry in exp.datasets[:2]:
                     ds = outcome(lambda entry=entry: _dataset_ref(exp, entry))
                     for dist in (cells[0][:16] if ds is not None else []):
-                        outcome(lambda dist=dist: preflight(ds, get_distribution(dist) if isinstance(dist, str) else dist,
-                                                            n_learners=exp.n_learners, n_episodes=exp.n_episodes,
-                                                            seed=exp.seed))
+                        outcome(lambda dist=dist, ds=ds: preflight(
+                            ds, get_distribution(dist) if isinstance(dist, str) else dist,
+                            n_learners=exp.n_learners, n_episodes=exp.n_episodes, seed=exp.seed))
             if _small_cartpole(exp):  # runs in a moment
                 outcome(lambda: run_experiment(exp))
 

@@ -335,7 +335,7 @@ def cli_runs(inputs, tmp_path_factory):
             for name, (argv, env, _) in CLI.items()}
     env = {k: v for k, v in os.environ.items() if k not in ("DISTILLHUB_DEBUG", "DISTILLHUB_MEMORY_LIMIT")}
     proc = subprocess.run([sys.executable, "-c", FORK_SERVER, json.dumps(jobs), str(out)], cwd=inputs, env=env,
-                          capture_output=True, text=True, timeout=900)
+                          capture_output=True, text=True, timeout=900, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return {name: (int((out / f"{name}.rc").read_text()), (out / f"{name}.out").read_text(),
                    (out / f"{name}.err").read_text()) for name in jobs}
@@ -405,9 +405,8 @@ def test_safetensors_file_above_the_limit_refused_unread(tmp_path, monkeypatch):
         raise AssertionError("the file was read")
 
     monkeypatch.setattr(dataset_mod, "sha256_file", fail)
-    with memory_limit_of(100):
-        with pytest.raises(MemoryLimitError, match="dataset.safetensors"):
-            Dataset.load(BUNDLED)
+    with memory_limit_of(100), pytest.raises(MemoryLimitError, match="dataset.safetensors"):
+        Dataset.load(BUNDLED)
 
 
 def test_safetensors_header_checked_before_tensors_are_read(tmp_path, monkeypatch):

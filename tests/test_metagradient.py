@@ -35,18 +35,19 @@ def test_meta_gradient_matches_finite_differences():
     gx, gy, glr = torch.autograd.grad(loss, (x, y, lr))
     assert gx.abs().max() > 1e-6 and gy.abs().max() > 1e-6, "meta-gradient vanished: the test would be vacuous"
 
+    def at(tensor, i, delta):
+        """The outer loss with entry ``i`` of ``tensor`` (one of x, y, lr) moved by ``delta``."""
+        t = tensor.detach().reshape(-1).clone()
+        t[i] += delta
+        t = t.reshape(tensor.shape)
+        xs, ys, ls = (t if tensor is x else x.detach(), t if tensor is y else y.detach(),
+                      t if tensor is lr else lr.detach())
+        return float(_outer_loss(theta0, xs, ys, ls, *args))
+
     eps = 1e-6
     for tensor, grad in ((x, gx), (y, gy), (lr, glr)):
-        flat = tensor.detach().reshape(-1)
-        for i in range(flat.numel()):
-            def at(delta):
-                t = flat.clone()
-                t[i] += delta
-                t = t.reshape(tensor.shape)
-                xs, ys, ls = (t if tensor is x else x.detach(), t if tensor is y else y.detach(),
-                              t if tensor is lr else lr.detach())
-                return float(_outer_loss(theta0, xs, ys, ls, *args))
-            fd = (at(eps) - at(-eps)) / (2 * eps)
+        for i in range(tensor.numel()):
+            fd = (at(tensor, i, eps) - at(tensor, i, -eps)) / (2 * eps)
             assert abs(fd - float(grad.reshape(-1)[i])) < 1e-6 + 1e-4 * abs(fd), (tensor.shape, i)
 
 
@@ -71,18 +72,20 @@ def test_inner_step_is_one_plain_sgd_step_on_mean_mse():
 def _check_fd(loss_fn, tensors: dict, grads: dict, *, coords: int | None = None, seed: int = 0, eps: float = 1e-6):
     """Central finite differences of ``loss_fn(tensors)`` at ``coords`` random entries of each tensor
     (all entries when None) against the autograd gradients."""
+    def at(name, i, delta):
+        """``loss_fn`` with entry ``i`` of ``tensors[name]`` moved by ``delta``."""
+        tensor = tensors[name]
+        t = tensor.detach().reshape(-1).clone()
+        t[i] += delta
+        return float(loss_fn({**{k: v.detach() for k, v in tensors.items()}, name: t.reshape(tensor.shape)}))
+
     g = torch.Generator().manual_seed(seed)
     for name, tensor in tensors.items():
         grad = grads[name].reshape(-1)
-        flat = tensor.detach().reshape(-1)
-        idx = range(flat.numel()) if coords is None or flat.numel() <= coords else torch.randperm(
-            flat.numel(), generator=g)[:coords].tolist()
+        n = tensor.numel()
+        idx = range(n) if coords is None or n <= coords else torch.randperm(n, generator=g)[:coords].tolist()
         for i in idx:
-            def at(delta):
-                t = flat.clone()
-                t[i] += delta
-                return float(loss_fn({**{k: v.detach() for k, v in tensors.items()}, name: t.reshape(tensor.shape)}))
-            fd = (at(eps) - at(-eps)) / (2 * eps)
+            fd = (at(name, i, eps) - at(name, i, -eps)) / (2 * eps)
             assert abs(fd - float(grad[i])) < 1e-6 + 1e-4 * abs(fd), (name, i, fd, float(grad[i]))
 
 

@@ -28,8 +28,8 @@ except ImportError:  # pragma: no cover - e.g. --import-mode=importlib
     from tests.servers import FileServer, HubServer, git_blob_oid
 
 hf = pytest.importorskip("huggingface_hub")
-from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download  # noqa: E402
-from huggingface_hub.errors import (  # noqa: E402
+from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download
+from huggingface_hub.errors import (
     EntryNotFoundError,
     HfHubHTTPError,
     LocalEntryNotFoundError,
@@ -329,7 +329,8 @@ def test_pinned_sha_is_served_from_cache_with_server_stopped(folder, tmp_path, m
         """
     )
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_ENDPOINT": endpoint, "HF_HUB_DISABLE_TELEMETRY": "1"}
-    res = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
+    res = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60,
+                         check=False)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out == {sha: expected.hex(), "main": expected.hex()}
