@@ -11,7 +11,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import torch
 from safetensors import SafetensorError
@@ -22,6 +22,11 @@ from distillhub.card import CARD_FORMAT, CITATION, Card, parse_card, render_card
 from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
 from distillhub.learners.spec import LearnerSpec
+
+if TYPE_CHECKING:
+    from distillhub.protocols import Learners
+
+_Learners = TypeVar("_Learners", bound="Learners")
 
 __all__ = ["CARD_FILE", "TENSORS_FILE", "Dataset", "file_problem", "sha256_file"]
 
@@ -130,16 +135,16 @@ class Dataset:
                 f"[1, {task.n_actions}]", field="y_logstd",
             )
         for key in ("obs_mean", "obs_var"):
-            t = self.extras.get(key)
-            if t is None or tuple(t.shape) == task.obs_shape:
+            stat = self.extras.get(key)
+            if stat is None or tuple(stat.shape) == task.obs_shape:
                 continue
-            if t.dim() == 1 and len(task.obs_shape) == 1:
+            if stat.dim() == 1 and len(task.obs_shape) == 1:
                 raise InvalidDatasetError(
-                    f"{where}: `{key}` has {t.numel()} values but {task.label} observes {task.obs_dim}"
-                    + task.impl.size_hint(task, t.numel()), field=key,
+                    f"{where}: `{key}` has {stat.numel()} values but {task.label} observes {task.obs_dim}"
+                    + task.impl.size_hint(task, stat.numel()), field=key,
                 )
             raise InvalidDatasetError(
-                f"{where}: `{key}` has shape {list(t.shape)} but {task.label} observes {list(task.obs_shape)}",
+                f"{where}: `{key}` has shape {list(stat.shape)} but {task.label} observes {list(task.obs_shape)}",
                 field=key,
             )
         var = self.extras.get("obs_var")
@@ -227,10 +232,10 @@ class Dataset:
         return folder
 
     # ------------------------------------------------------------------ training
-    def train(self, learners):
+    def train(self, learners: _Learners) -> _Learners:
         """Every learner of the batch (``LearnerBatch`` or ``CNNBatch``) after one SGD step on this
         dataset (docs/protocol.md#inner-training)."""
-        dev = learners.params[0].device if hasattr(learners, "level") else learners.stacks[0].params[0].device
+        dev = learners.device
         return learners.trained(self.x.to(dev), self.y.to(dev), self.inner_lr.to(dev))
 
     def train_module(self, module: torch.nn.Module, *, inplace: bool = False) -> torch.nn.Module:

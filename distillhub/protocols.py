@@ -181,6 +181,12 @@ class Learners(Protocol):
         """Where the learners' parameters are."""
         ...
 
+    @property
+    def param_stacks(self) -> Sequence[Sequence[torch.Tensor]]:
+        """Every parameter, in stacks of tensors whose first axis is the learner, the stacks in the batch's
+        order (a ``LearnerBatch``: one per ``MLPStack``; a ``CNNBatch``: one)."""
+        ...
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Per-learner inputs ``[n, B, *obs]`` (or ``[B, *obs]`` shared) to outputs ``[n, B, out]``."""
         ...

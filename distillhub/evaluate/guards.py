@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from distillhub.envs.tasks import Task
 from distillhub.limits import check_count, check_memory, check_seed
+
+if TYPE_CHECKING:
+    from distillhub.protocols import Learners
 
 __all__ = ["BOOKKEEPING_BYTES", "cell_bytes", "cell_size", "cell_what", "check_cell", "check_cell_args",
            "finite_learners", "finite_policy", "nonfinite_note", "preflight", "preflight_random"]
@@ -64,7 +68,8 @@ def cell_bytes(task: Task, *, n_learners: int, n_episodes: int, k: int, specs: S
     """
     d, a = task.obs_dim, task.n_actions
     c = n_learners if chunk is None else min(n_learners, chunk)
-    params = width = act = 0
+    params: float = 0
+    width = act = 0
     if specs:
         params, width, act = task.impl.learner_cost(task, specs, level)
     slot = task.impl.slot_bytes(task, width, bool(specs))
@@ -110,18 +115,17 @@ def preflight_random(task: Task, *, n_agents: int, n_episodes: int, seed: int = 
 
 
 def _rows_finite(params: Sequence[torch.Tensor]) -> torch.Tensor:
-    ok = None
-    for p in params:
-        f = torch.isfinite(p.reshape(p.shape[0], -1)).all(dim=1)
-        ok = f if ok is None else ok & f
+    """Per row (the first axis of every tensor of ``params``): are all its entries finite?"""
+    rows = [torch.isfinite(p.reshape(p.shape[0], -1)).all(dim=1) for p in params]
+    ok = rows[0]
+    for f in rows[1:]:
+        ok = ok & f
     return ok
 
 
-def finite_learners(batch) -> torch.Tensor:
-    """Per learner of a ``LearnerBatch`` (stack order) or ``CNNBatch``: are all its parameters finite?"""
-    if hasattr(batch, "stacks"):
-        return torch.cat([_rows_finite(st.params) for st in batch.stacks])
-    return _rows_finite(batch.params)
+def finite_learners(batch: Learners) -> torch.Tensor:
+    """Per learner of a batch (in the batch's order): are all its parameters finite?"""
+    return torch.cat([_rows_finite(stack) for stack in batch.param_stacks])
 
 
 def finite_policy(policy: Callable[[torch.Tensor], torch.Tensor], n_policies: int,

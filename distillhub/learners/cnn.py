@@ -10,6 +10,7 @@ grouped convolutions.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
@@ -18,7 +19,7 @@ import torch.nn.functional as F
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import activation, init_bias, init_layer
 
-__all__ = ["CNNBatch", "encoder_forward", "cnn_learner_forward", "N_LAYERS", "encoder_keys"]
+__all__ = ["N_LAYERS", "CNNBatch", "cnn_learner_forward", "encoder_forward", "encoder_keys"]
 
 N_LAYERS = 5
 CONVS = [(4, 32, 8, 4), (32, 64, 4, 2), (64, 64, 3, 1)]  # in, out, kernel, stride
@@ -32,7 +33,7 @@ def encoder_keys(level: int) -> list[str]:
     return keys
 
 
-def encoder_forward(enc: dict[str, torch.Tensor], x: torch.Tensor, level: int) -> torch.Tensor:
+def encoder_forward(enc: Mapping[str, torch.Tensor], x: torch.Tensor, level: int) -> torch.Tensor:
     """The frozen shared encoder on ``[N, 4, 84, 84]`` frames (the identity at level 0)."""
     h = x
     for i in range(level):
@@ -155,6 +156,10 @@ class CNNBatch:
     @property
     def device(self) -> torch.device:
         return self.params[0].device
+
+    @property
+    def param_stacks(self) -> list[tuple[torch.Tensor, ...]]:
+        return [self.params]
 
     @property
     def act(self) -> str:

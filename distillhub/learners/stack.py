@@ -13,13 +13,14 @@ import math
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import torch
 import torch.nn.functional as F
 
 from distillhub.learners.spec import LEAKY_RELU_SLOPE, LearnerSpec
 
-__all__ = ["MLPStack", "LearnerBatch", "mlp_forward", "sgd_step", "init_layer", "init_bias", "activation"]
+__all__ = ["LearnerBatch", "MLPStack", "activation", "init_bias", "init_layer", "mlp_forward", "sgd_step"]
 
 Params = tuple[torch.Tensor, ...]
 
@@ -130,7 +131,7 @@ class MLPStack:
             raise ValueError("an MLPStack holds learners of one depth and activation")
         width = max(s.h for s in specs)
         padded = [in_dim] + [width] * depth + [out_dim]
-        weights = [torch.zeros(len(specs), a, b) for a, b in zip(padded[:-1], padded[1:])]
+        weights = [torch.zeros(len(specs), a, b) for a, b in pairwise(padded)]
         biases = [torch.zeros(len(specs), b) for b in padded[1:]]
         for i, spec in enumerate(specs):
             real = spec.widths(in_dim, out_dim)
@@ -177,6 +178,10 @@ class LearnerBatch:
     @property
     def device(self) -> torch.device:
         return self.stacks[0].params[0].device
+
+    @property
+    def param_stacks(self) -> list[Params]:
+        return [st.params for st in self.stacks]
 
     @classmethod
     def init(
