@@ -103,14 +103,14 @@ def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
 
 
-if TYPE_CHECKING:  # what a type checker and an IDE see
-    from distillhub import evaluate as evaluate
-    from distillhub import fidelity as fidelity
+if TYPE_CHECKING:  # what a type checker and an IDE see: the calls (the subpackages stay importable by name)
+    from distillhub.api import evaluate_df as evaluate
     from distillhub.api import evaluate_grid_df as evaluate_grid
     from distillhub.api import load, score, train
     from distillhub.dataset import Dataset
     from distillhub.errors import DistillhubError
     from distillhub.evaluate.options import EvalOptions
+    from distillhub.fidelity.study import run_fidelity as fidelity
     from distillhub.learners.distributions import get_distribution
     from distillhub.learners.space import load_space
     from distillhub.learners.spec import LearnerSpec

@@ -219,13 +219,16 @@ def atari_action_names(task) -> list[str]:
     from distillhub.families.atari import game_of
 
     game = game_of(task)
+    names: list[str] = []
     try:
         from ale_py import ALEInterface, LoggerMode, roms
 
         ALEInterface.setLoggerMode(LoggerMode.Error)
-        ale = ALEInterface()
-        ale.loadROM(roms.get_rom_path(re.sub(r"(?<!^)(?=[A-Z])", "_", game).lower()))
-        names = [a.name for a in ale.getMinimalActionSet()]
+        rom = roms.get_rom_path(re.sub(r"(?<!^)(?=[A-Z])", "_", game).lower())
+        if rom is not None:  # None: a game whose ROM ale-py does not ship
+            ale = ALEInterface()
+            ale.loadROM(rom)
+            names = [a.name for a in ale.getMinimalActionSet()]
     except Exception:  # noqa: BLE001 - ale-py missing or a ROM it does not ship: fall back to indices
         names = []
     return names if len(names) == task.n_actions else [f"action {i}" for i in range(task.n_actions)]
@@ -465,7 +468,7 @@ def _heatmap(long: pd.DataFrame, *, index: str, columns: str, title: str, index_
         i, j = rows.index(getattr(r, index)), cols.index(getattr(r, columns))
         mean[i, j] = float(r.mean)
         s = getattr(r, "std", None)
-        std[i, j] = float(s) if not _missing(s) else np.nan
+        std[i, j] = np.nan if _missing(s) else float(s)  # type: ignore[arg-type]  # _missing(None) is True
     fig = _figure(WIDTH_IN, min(9.0, 1.3 + 0.5 * len(rows)))
     ax = fig.add_subplot()
     import matplotlib

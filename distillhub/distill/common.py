@@ -6,6 +6,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import TYPE_CHECKING
 
 import torch
@@ -40,7 +41,7 @@ def mlp_critic(obs_dim: int, generator: torch.Generator, *, h: int = 64, L: int 
     """The alpha_c-shaped value network: tanh MLP, orthogonal init, output gain 1.0."""
     widths = [obs_dim] + [h] * L + [1]
     layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(widths[:-1], widths[1:])):
+    for i, (a, b) in enumerate(pairwise(widths)):
         lin = nn.Linear(a, b)
         last = i == len(widths) - 2
         with torch.no_grad():
@@ -149,6 +150,8 @@ def collect_rollout(
         rew_buf[t], done_buf[t] = reward.clamp(-reward_clip, reward_clip) if reward_clip else reward, done.float()
         tracker.update(reward, done)
         obs = env.reset_done(done, generator)
+    if act_buf is None:
+        raise ValueError(f"a rollout needs at least one step, got n_steps = {n_steps}")
     next_value = critic(obs).squeeze(-1)
     adv, ret = gae(rew_buf, val_buf, done_buf, boot_buf, next_value, gamma=gamma, gae_lambda=gae_lambda)
     return Rollout(obs_buf, act_buf, logp_buf, adv, ret), obs

@@ -28,8 +28,18 @@ from distillhub.evaluate.rollout import sample_actions
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward, sgd_step
 
-__all__ = ["EncoderCritic", "DistilledData", "MLPLearner", "GaussianLearner", "CNNLearner", "learner_family", "make_critic",
-           "categorical", "gaussian", "Policy"]
+__all__ = [
+    "CNNLearner",
+    "DistilledData",
+    "EncoderCritic",
+    "GaussianLearner",
+    "MLPLearner",
+    "Policy",
+    "categorical",
+    "gaussian",
+    "learner_family",
+    "make_critic",
+]
 
 Params = tuple[torch.Tensor, ...]
 LOG_2PI = math.log(2 * math.pi)
@@ -126,7 +136,7 @@ class MLPLearner:
     def train(self, theta0: Params, data: DistilledData, spec: LearnerSpec) -> Params:
         return sgd_step(theta0, data.x, data.y, data.inner_lr, spec.act)
 
-    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData):
+    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData | None):
         return mlp_forward(theta, obs.unsqueeze(0), spec.act).squeeze(0)
 
 
@@ -140,11 +150,14 @@ class GaussianLearner(MLPLearner):
 
     def train(self, theta0: Params, data: DistilledData, spec: LearnerSpec) -> Params:
         *mlp, log_std = theta0
+        y_logstd = data.y_logstd
+        if y_logstd is None:
+            raise ValueError("a Gaussian learner trains on a dataset with y_logstd (continuous control)")
         # d/d log_std of MSE(log_std, y_logstd) = 2 (log_std - y_logstd) / A
-        log_std = log_std - data.inner_lr * 2.0 * (log_std - data.y_logstd) / data.y_logstd.numel()
+        log_std = log_std - data.inner_lr * 2.0 * (log_std - y_logstd) / y_logstd.numel()
         return (*sgd_step(tuple(mlp), data.x, data.y, data.inner_lr, spec.act), log_std)
 
-    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData):
+    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData | None):
         *mlp, log_std = theta
         return mlp_forward(tuple(mlp), obs.unsqueeze(0), spec.act).squeeze(0), log_std.reshape(-1)
 
@@ -173,11 +186,16 @@ class CNNLearner:
         grads = torch.func.grad(loss)(theta0)
         return tuple(p - data.inner_lr * gr for p, gr in zip(theta0, grads))
 
-    def encode(self, obs: torch.Tensor, data: DistilledData) -> torch.Tensor:
-        """The distilled encoder's features of ``obs`` (the frames themselves at level 0)."""
+    def encode(self, obs: torch.Tensor, data: DistilledData | None) -> torch.Tensor:
+        """The distilled encoder's features of ``obs`` (the frames themselves at level 0, where PPO plays
+        with no distilled data)."""
         from distillhub.learners.cnn import encoder_forward
 
-        return encoder_forward(data.encoder, obs, self.level) if self.level else obs
+        if not self.level:
+            return obs
+        if data is None:
+            raise ValueError(f"a CNN learner above an encoder of {self.level} layers needs the distilled encoder")
+        return encoder_forward(data.encoder, obs, self.level)
 
     def head(self, theta: Params, h: torch.Tensor) -> torch.Tensor:
         """The learner's logits from encoder features ``h``."""
@@ -185,7 +203,7 @@ class CNNLearner:
 
         return cnn_learner_forward(theta, h, self.level, shared=True).squeeze(0)
 
-    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData):
+    def forward(self, theta: Params, obs: torch.Tensor, spec: LearnerSpec, data: DistilledData | None):
         return self.head(theta, self.encode(obs, data))
 
 

@@ -15,15 +15,30 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 
 from distillhub.dataset import Dataset
 from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout
-from distillhub.distill.policies import DistilledData, EncoderCritic, init_encoder, learner_family, make_critic
+from distillhub.distill.policies import (
+    CNNLearner,
+    DistilledData,
+    EncoderCritic,
+    init_encoder,
+    learner_family,
+    make_critic,
+)
 from distillhub.distill.runlog import (
-    PhaseClock, code_version, drive, hardware, plot_curves, save_checkpoint, start, write_curves, write_run_summary,
+    PhaseClock,
+    code_version,
+    drive,
+    hardware,
+    plot_curves,
+    save_checkpoint,
+    start,
+    write_curves,
+    write_run_summary,
 )
 from distillhub.distill.settings import PPMOSettings, field_defaults
 from distillhub.envs.tasks import Task
@@ -194,9 +209,10 @@ class PPMORun:
         def policy(obs: torch.Tensor):
             return learner.forward(theta1, obs, spec, data)
 
-        def policy_value(obs: torch.Tensor):
-            h = learner.encode(obs, data)
-            return learner.head(theta1, h), self.critic.head(h)
+        def policy_value(obs: torch.Tensor):  # the shared critic: an encoder level, so a CNN learner
+            cnn, critic = cast(CNNLearner, learner), cast(EncoderCritic, self.critic)
+            h = cnn.encode(obs, data)
+            return cnn.head(theta1, h), critic.head(h)
 
         with clock("t_rollout"), amp:
             roll, self.obs = collect_rollout(
@@ -306,7 +322,7 @@ class PPMORun:
         """The evaluator's cell on ``ds``. ``fast`` (periodic model selection on Atari): played through
         ale-py's C++ emulators in bfloat16, several times faster than the card's gymnasium pipeline, with
         the same frames except right after a reset; the card's result always uses the card's pipeline."""
-        extra = dict(self.task.impl.fast_play) if fast else {}
+        extra: dict[str, Any] = dict(self.task.impl.fast_play) if fast else {}
         return evaluate(ds, self.s.distribution, n_learners=n, n_episodes=m, seed=seed,
                         max_steps=(self.s.eval_max_steps or None) if fast else None, **extra)
 

@@ -109,7 +109,8 @@ class PPORun:
     def evaluate(self, n_copies: int, n_episodes: int, seed: int) -> dict[str, Any]:
         """``n_copies`` copies of the current policy, ``n_episodes`` episodes each, actions sampled."""
         g = torch.Generator().manual_seed(cell_seeds(seed)[1])
-        task, extra = self.task, {}
+        task = self.task
+        extra: dict[str, Any] = {}
         with torch.no_grad():
             params = tuple(p.detach().expand(n_copies, *p.shape[1:]) for p in self.params)
             if task.action_space == "continuous":
@@ -117,10 +118,11 @@ class PPORun:
                 std = log_std[:1].exp().reshape(1, 1, -1)
                 policy = task.impl.policy_copies(self.spec, tuple(mlp), n_copies)
                 extra = {"sample": lambda mean, gen: mean + std * torch.randn(mean.shape, generator=gen)}
-                if task.impl.normalises_observations:
+                train_norm = self.env.norm  # None unless the family normalises observations (MuJoCo)
+                if train_norm is not None:
                     from distillhub.envs.mujoco import RunningNorm
 
-                    extra["norm"] = RunningNorm(task.obs_dim, self.env.norm.mean, self.env.norm.var, frozen=True)
+                    extra["norm"] = RunningNorm(task.obs_dim, train_norm.mean, train_norm.var, frozen=True)
             else:
                 policy = task.impl.policy_copies(self.spec, params, n_copies)
 

@@ -19,8 +19,17 @@ from distillhub.errors import DistillhubError
 if TYPE_CHECKING:
     from distillhub.protocols import Run
 
-__all__ = ["PhaseClock", "save_checkpoint", "load_checkpoint", "write_curves", "plot_curves", "hardware", "code_version", "sigterm_as_interrupt",
-           "write_run_summary"]
+__all__ = [
+    "PhaseClock",
+    "code_version",
+    "hardware",
+    "load_checkpoint",
+    "plot_curves",
+    "save_checkpoint",
+    "sigterm_as_interrupt",
+    "write_curves",
+    "write_run_summary",
+]
 
 
 class PhaseClock:
@@ -78,8 +87,8 @@ def plot_curves(path: Path, rows: list[dict[str, Any]], *, x: str, title: str) -
 
     if not rows:
         return
-    panels = [("train_return", "eval_score"), ("pg_loss",), ("v_loss",), ("inner_lr", "entropy")]
-    panels = [[k for k in p if any(k in r for r in rows)] for p in panels]
+    wanted = [("train_return", "eval_score"), ("pg_loss",), ("v_loss",), ("inner_lr", "entropy")]
+    panels = [[k for k in p if any(k in r for r in rows)] for p in wanted]
     panels = [p for p in panels if p]
     fig = Figure(figsize=(8, 2.3 * len(panels)))
     axes = fig.subplots(len(panels), 1, sharex=True)
@@ -107,7 +116,7 @@ def code_version() -> str:
 
     try:
         rev = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5, check=False,
             cwd=Path(__file__).resolve().parent,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
@@ -142,8 +151,9 @@ def drive(run: Run, *, total: int, desc: str, counter: str, step: Callable[[], d
     bar's fields. Ctrl-C or SIGTERM writes a checkpoint and raises a :class:`DistillhubError` saying how
     to resume.
     """
-    from tqdm.auto import tqdm
     import time
+
+    from tqdm.auto import tqdm
 
     s = run.s
     bar = tqdm(total=total, initial=run.epoch, desc=desc, unit="ep", disable=not progress, dynamic_ncols=True)

@@ -5,10 +5,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from dataclasses import dataclass, fields
+from itertools import pairwise
 from typing import Any, get_type_hints
 
-__all__ = ["field_defaults", "PPMOSettings", "PPOSettings", "add_settings_arguments", "settings_from_args",
-           "family_defaults"]
+__all__ = [
+    "PPMOSettings",
+    "PPOSettings",
+    "add_settings_arguments",
+    "family_defaults",
+    "field_defaults",
+    "settings_from_args",
+]
 
 
 
@@ -147,16 +154,16 @@ def _field_docs(cls: type) -> dict[str, str]:
     for klass in reversed(cls.__mro__):
         if not dataclasses.is_dataclass(klass):
             continue
-        tree = ast.parse(inspect.getsource(klass))
-        body = tree.body[0].body
-        for a, b in zip(body, body[1:]):
-            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+        node = ast.parse(inspect.getsource(klass)).body[0]  # the class definition
+        for a, b in pairwise(node.body if isinstance(node, ast.ClassDef) else []):
+            if (isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr)
+                    and isinstance(b.value, ast.Constant)):
                 docs[a.target.id] = str(b.value.value)
     return docs
 
 
-def add_settings_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: tuple[str, ...] = (),
-                           family: str | None = None) -> None:
+def add_settings_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup, cls: type, *,
+                           skip: tuple[str, ...] = (), family: str | None = None) -> None:
     """One ``--flag`` per settings field with its docstring as help; ``family`` applies that family's
     defaults and hides the fields that do not apply to it."""
     docs = _field_docs(cls)

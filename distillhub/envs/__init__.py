@@ -10,7 +10,7 @@ from typing import Any
 from distillhub.envs.tasks import Task, cartpole_task, task_from_dict
 from distillhub.families.cartpole import ENV_ID
 
-__all__ = ["ENV_ID", "BatchedNDCartPole", "NDCartPoleEnv", "Task", "cartpole_task", "task_from_dict", "register_envs"]
+__all__ = ["ENV_ID", "BatchedNDCartPole", "NDCartPoleEnv", "Task", "cartpole_task", "register_envs", "task_from_dict"]
 
 
 def register_envs() -> None:

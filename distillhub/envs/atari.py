@@ -126,14 +126,20 @@ class BatchedAtari(EpisodeBatch):
         return actions.reshape(-1).to("cpu", torch.int64).numpy().astype(np.int32)
 
     def observation(self) -> torch.Tensor:
-        if self._obs is None and self._part_obs[0] is not None:
-            parts = self._part_obs
+        if self._obs is None:
+            parts = [self._observed(k) for k in range(len(self.parts))]
             self._obs = parts[0] if len(parts) == 1 else torch.cat(parts, dim=self.parts[0].axis)
         return self._obs
 
     def part_observation(self, part: EmulatorPart) -> torch.Tensor:
         """The latest observations of ``part``'s slots, ``[*part.shape, 4, 84, 84]``."""
-        return self._part_obs[self.parts.index(part)]
+        return self._observed(self.parts.index(part))
+
+    def _observed(self, k: int) -> torch.Tensor:
+        obs = self._part_obs[k]
+        if obs is None:
+            raise RuntimeError("BatchedAtari: observations asked for before reset()")
+        return obs
 
     def reset(self, generator: torch.Generator | None = None) -> torch.Tensor:
         """Reset every slot (seeded from ``generator``). ale-vector's parts reset at once, one Python

@@ -24,7 +24,7 @@ import torch
 from distillhub.envs.vector import EpisodeBatch
 from distillhub.families.cartpole import ENV_ID
 
-__all__ = ["CartPolePhysics", "NDCartPoleEnv", "BatchedNDCartPole", "ENV_ID"]
+__all__ = ["ENV_ID", "BatchedNDCartPole", "CartPolePhysics", "NDCartPoleEnv"]
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,7 @@ class NDCartPoleEnv(gym.Env):
     ``max_steps``), so the environment behaves the same with or without a ``TimeLimit`` wrapper.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium.Env declares it an instance attribute, not a ClassVar
 
     def __init__(self, dims: int = 1, max_steps: int = PHYSICS.max_steps) -> None:
         if not isinstance(dims, (int, np.integer)) or dims < 1:

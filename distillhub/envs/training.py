@@ -27,7 +27,7 @@ from distillhub.errors import DistillhubError
 if TYPE_CHECKING:
     from distillhub.protocols import TrainEnv
 
-__all__ = ["CartPoleTrainEnv", "MuJoCoTrainEnv", "AtariTrainEnv", "make_train_env"]
+__all__ = ["AtariTrainEnv", "CartPoleTrainEnv", "MuJoCoTrainEnv", "make_train_env"]
 
 
 def _seed(generator: torch.Generator) -> int:
@@ -85,8 +85,12 @@ class MuJoCoTrainEnv:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             made = [gym.make(env_id) for _ in range(n_envs)]
-        self.limit = made[0].spec.max_episode_steps
-        self.envs = [e.unwrapped for e in made]  # the step limit is counted here, not by TimeLimit
+        spec = made[0].spec
+        if spec is None or spec.max_episode_steps is None:
+            raise DistillhubError(f"`{env_id}` registers no step limit (max_episode_steps): MuJoCo training needs one")
+        self.limit: int = spec.max_episode_steps
+        # the step limit is counted here, not by TimeLimit; each a MujocoEnv (model, data, Box action space)
+        self.envs: list[Any] = [e.unwrapped for e in made]
         self.low = self.envs[0].action_space.low.astype(np.float64)
         self.high = self.envs[0].action_space.high.astype(np.float64)
         self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
@@ -134,7 +138,7 @@ class MuJoCoTrainEnv:
         """``mjData``'s array fields whose size does not depend on the current contacts."""
         out = {}
         for name in dir(data):
-            if name.startswith("_") or name.startswith("efc_") or name in ("contact",):
+            if name.startswith(("_", "efc_")) or name in ("contact",):
                 continue
             value = getattr(data, name, None)
             if isinstance(value, np.ndarray) and value.size:

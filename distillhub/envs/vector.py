@@ -85,6 +85,8 @@ class VectorEpisodes(EpisodeBatch):
         raise NotImplementedError
 
     def observation(self) -> torch.Tensor:
+        if self._obs is None:
+            raise RuntimeError(f"{type(self).__name__}.observation() before reset()")
         return self._obs
 
     def reset(self, generator: torch.Generator | None = None) -> torch.Tensor:

@@ -198,7 +198,8 @@ def evaluate(
     if task.impl.learner_arch == "mlp" and any(s.family == "nature_cnn" for s in specs):
         raise DistillhubError(f"`{dist.name}` samples nature_cnn learners (alpha_a, the Atari CNN); `{dataset.name}` is a "
                               f"{task.family} dataset, whose learners are MLPs: use an mlp(...) spec")
-    scores, n_bad = [], 0
+    chunk_scores: list[torch.Tensor] = []
+    n_bad = 0
     for lo in range(0, n_learners, per_chunk):
         chunk = specs[lo : lo + per_chunk]
         batch = task.impl.learner_batch(dataset, chunk, g_init, dev)
@@ -211,9 +212,9 @@ def evaluate(
             s = score_policies(trained.forward, task, len(chunk), n_episodes, generator=g_ep, device=dev, on_step=on_step,
                                max_steps=max_steps)
         s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
-        scores.append(trained.unsort(s).cpu())
+        chunk_scores.append(trained.unsort(s).cpu())
     seconds = time.perf_counter() - start
-    scores = torch.cat(scores).double().numpy()
+    scores = torch.cat(chunk_scores).double().numpy()
     notes = [dist.note, f"learners play in {precision} (trained in float32)" * (dtype != torch.float32),
              nonfinite_note(scores, n_bad)]
     if task is not dataset.task:
@@ -327,7 +328,7 @@ def evaluate_random(
         return obs.new_zeros(*obs.shape[:2], task.n_actions)
 
     sample = task.impl.random_sample(task, dev)
-    extra = {"sample": sample} if sample is not None else {}
+    extra: dict[str, Any] = {"sample": sample} if sample is not None else {}
     s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev, max_steps=max_steps, **extra)
     return CellResult(
         dataset_name or task.name, RANDOM_AGENT, n_agents, n_episodes, seed,

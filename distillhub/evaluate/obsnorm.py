@@ -111,7 +111,8 @@ class _Watch:
 class ObsNorm(Protocol):
     """What ``evaluate`` relies on: a name and the frozen normaliser for a cell, with its note."""
 
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def norm(self, dataset, play: LearnerPlay) -> tuple[RunningNorm, str]: ...
 
@@ -274,7 +275,7 @@ def get_obs_norm(value: str | dict | ObsNorm, dataset, *, warmup_steps: int = 10
     if isinstance(value, dict):
         opts = dict(value)
         method = opts.pop("method", None)
-        kinds = {"warmup": Warmup, "fixed-point": FixedPoint}
+        kinds: dict[str, type[Warmup | FixedPoint]] = {"warmup": Warmup, "fixed-point": FixedPoint}
         if method not in kinds:
             raise DistillhubError(f"obs_norm `method` must be warmup or fixed-point to take settings, got `{method}`")
         known = {f for f in kinds[method].__dataclass_fields__ if f != "name"}

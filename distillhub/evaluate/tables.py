@@ -188,8 +188,8 @@ def load_experiment(path: str | Path) -> Experiment:
     if not path.exists() and path.with_suffix(".yaml").exists():
         path = path.with_suffix(".yaml")
     if not path.is_file():
-        known = sorted(p.stem for p in path.parent.glob("*.yaml")) if path.parent.is_dir() else []
-        raise UnknownNameError("experiment", str(path), [str(path.parent / k) for k in known])
+        stems = sorted(p.stem for p in path.parent.glob("*.yaml")) if path.parent.is_dir() else []
+        raise UnknownNameError("experiment", str(path), [str(path.parent / k) for k in stems])
     if path.stat().st_size > _MAX_DEFINITION_BYTES:
         raise InvalidSpecError(f"{path}: {path.stat().st_size} bytes is no experiment definition (at most "
                                f"{_MAX_DEFINITION_BYTES})")
@@ -213,8 +213,10 @@ _MAX_DEFINITION_BYTES = 1 << 20
 # field -> what each item of the list must be
 _LISTS = {"datasets": dict, "distributions": str, "tasks": str, "notes": str, "rows": dict, "columns": str,
           "runs": dict, "within": dict}
-_SCALARS = {"title": str, "grid": str, "learner": str, "mirror": str, "paper_rows": bool, "random_agent": bool,
-            "convergence": bool, "paper": dict, "obs_norm": (str, dict)}
+_SCALARS: dict[str, type | tuple[type, ...]] = {
+    "title": str, "grid": str, "learner": str, "mirror": str, "paper_rows": bool, "random_agent": bool,
+    "convergence": bool, "paper": dict, "obs_norm": (str, dict),
+}
 # kind -> the list fields it cannot do without
 _NEEDS = {"table": ("datasets", "distributions"), "arch-grid": ("datasets",), "random-agent": ("tasks",),
           "comparison": ("rows", "columns"), "cost": ("runs",)}
@@ -474,7 +476,8 @@ def _fidelity(exp: Experiment, n_learners: int | None, n_episodes: int | None, s
     if len(exp.datasets) != 1:
         raise DistillhubError(f"{exp.path}: a fidelity study names exactly one dataset under `datasets`")
     settings, ppo = settings_from_mapping(exp.fidelity, where=str(exp.path))
-    overrides = {k: v for k, v in (("learners", n_learners), ("episodes", n_episodes), ("seed", seed)) if v is not None}
+    given = (("learners", n_learners), ("episodes", n_episodes), ("seed", seed))
+    overrides: dict[str, Any] = {k: v for k, v in given if v is not None}
     result = run_fidelity(_dataset_ref(exp, exp.datasets[0]), replace(settings, **overrides), ppo=ppo, progress=progress)
     long = result.metrics.copy()
     long.attrs["archs"] = result.archs

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 from distillhub.errors import DistillhubError, InvalidDatasetError, UnknownNameError
 from distillhub.families.base import TaskFamily
@@ -45,7 +45,7 @@ def game_of(task) -> str:
 class AtariFamily(TaskFamily):
     name = "atari"
     summary = "the paper's Atari games (<Game>NoFrameskip-v4): --game, alpha_a CNN learners, --encoder-level"
-    settings_defaults = {
+    settings_defaults: ClassVar[dict[str, Any]] = {
         "clip": 0.1, "n_envs": 8, "n_steps": 128, "minibatch": 256, "x_init": "states", "eval_every": 25,
         "eval_learners": 4, "eval_episodes": 1, "eval_max_steps": 2000, "final_learners": 8, "final_episodes": 1,
         "meta_epochs": 2000, "k": 0, "precision": "bfloat16", "inner_lr_lr": 5e-6, "reward_clip": 1.0,
@@ -55,7 +55,7 @@ class AtariFamily(TaskFamily):
     learner_arch = "nature_cnn"
     precisions = ("float32", "bfloat16")
     pipelines = PIPELINE_NAMES
-    fast_play = {"pipeline": "ale-vector", "precision": "bfloat16"}
+    fast_play: ClassVar[dict[str, str]] = {"pipeline": "ale-vector", "precision": "bfloat16"}
 
     # ------------------------------------------------------------------ tasks
     def task_for_name(self, name: str):

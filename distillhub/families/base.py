@@ -13,6 +13,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     import torch
 
     from distillhub.envs.tasks import Task
@@ -105,7 +107,7 @@ class TaskFamily:
         """``n_envs`` auto-resetting environments whose state checkpoints (see :mod:`distillhub.envs.training`)."""
         raise NotImplementedError
 
-    def random_sample(self, task: Task, device):
+    def random_sample(self, task: Task, device) -> Callable[[torch.Tensor, torch.Generator], torch.Tensor] | None:
         """The random agent's action sampler ``sample(zeros [n, m, A], generator)``, or None for uniform
         categorical actions (the evaluator's default sampler on all-zero logits)."""
         return None

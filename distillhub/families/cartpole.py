@@ -4,10 +4,13 @@ observation 4N, 2N actions, batched in torch."""
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from distillhub.errors import InvalidDatasetError
 from distillhub.families.base import TaskFamily
+
+if TYPE_CHECKING:
+    from distillhub.envs.tasks import Task
 
 __all__ = ["ENV_ID", "CartPoleFamily", "cartpole_task"]
 
@@ -15,7 +18,7 @@ ENV_ID = "distillhub/NDCartPole-v0"
 _NAME_RE = re.compile(r"^cartpole-(\d+)d$")
 
 
-def cartpole_task(dims: int):
+def cartpole_task(dims: object) -> Task:
     from distillhub.envs.tasks import Task
 
     if not isinstance(dims, int) or isinstance(dims, bool) or dims < 1:
@@ -35,7 +38,7 @@ class CartPoleFamily(TaskFamily):
         m = _NAME_RE.match(name)
         return cartpole_task(int(m.group(1))) if m and int(m.group(1)) >= 1 else None
 
-    def task_for_env(self, env_id: str):
+    def task_for_env(self, env_id: str) -> Task | None:
         if env_id == ENV_ID:
             raise InvalidDatasetError(f"{ENV_ID} needs its dims: name the task instead, e.g. cartpole-2d", field="env")
         return None

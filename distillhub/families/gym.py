@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 import warnings
 from functools import cache
-from typing import Any
+from typing import Any, ClassVar
 
 from distillhub.errors import DistillhubError, InvalidDatasetError
 from distillhub.families.base import TaskFamily
@@ -78,7 +78,7 @@ def gym_task(env_id: str):
 class GymFamily(TaskFamily):
     name = "gym"
     summary = "any gymnasium environment with a flat Box observation (--env Acrobot-v1, Pendulum-v1 ...): MLP learners"
-    settings_defaults = {"env": "Acrobot-v1"}
+    settings_defaults: ClassVar[dict[str, Any]] = {"env": "Acrobot-v1"}
     settings_skip = ("family", "dims", "game", "encoder_level", "init_from", "precision", "critic")
 
     def task_for_name(self, name: str):

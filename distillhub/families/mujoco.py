@@ -3,7 +3,7 @@ Gaussian MLP learners, observations normalised by a running mean/variance frozen
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 from distillhub.errors import DistillhubError, InvalidDatasetError, UnknownNameError
 from distillhub.families.base import TaskFamily
@@ -46,8 +46,10 @@ def mujoco_task(env: str, version: str = "v4"):
 class MuJoCoFamily(TaskFamily):
     name = "mujoco"
     summary = "gymnasium MuJoCo (--env Hopper-v4 ...): Gaussian MLP learners, observation statistics in the dataset"
-    settings_defaults = {"clip": 0.1, "ent_coef": 0.0, "eval_every": 25, "eval_learners": 20, "eval_episodes": 5,
-                         "final_learners": 20, "final_episodes": 5, "k": 64, "inner_lr_lr": 5e-6}
+    settings_defaults: ClassVar[dict[str, Any]] = {
+        "clip": 0.1, "ent_coef": 0.0, "eval_every": 25, "eval_learners": 20, "eval_episodes": 5, "final_learners": 20,
+        "final_episodes": 5, "k": 64, "inner_lr_lr": 5e-6,
+    }
     settings_skip = ("family", "dims", "game", "encoder_level", "precision", "critic")
     normalises_observations = True
 
@@ -144,5 +146,7 @@ def uniform_box_sampler(env_id: str, device):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         space = gym.make(env_id).action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise DistillhubError(f"`{env_id}` has a {type(space).__name__} action space; continuous control needs a Box")
     low, high = (torch.as_tensor(b, dtype=torch.float32, device=device) for b in (space.low, space.high))
     return lambda z, g: low + (high - low) * torch.rand(z.shape, generator=g, device=z.device)

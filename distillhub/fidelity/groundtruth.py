@@ -142,8 +142,8 @@ def ground_truth(
         raise InvalidSettingsError(f"ground-truth scoring needs at least one episode, got {episodes!r}")
     if jobs < 1 or chunk < 1:
         raise InvalidSettingsError(f"jobs and chunk must be positive, got {jobs} and {chunk}")
-    specs = [LearnerSpec.parse(s) if isinstance(s, str) else s for s in specs]
-    wanted = list(dict.fromkeys((s, seed) for s in specs for seed in seed_list))
+    parsed = [LearnerSpec.parse(s) if isinstance(s, str) else s for s in specs]
+    wanted = list(dict.fromkeys((s, seed) for s in parsed for seed in seed_list))
     found: dict[tuple[str, int], dict[str, Any]] = {}
     keys = {}
     for spec, seed in wanted:

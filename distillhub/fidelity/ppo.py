@@ -27,6 +27,8 @@ import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields, make_dataclass
+from itertools import pairwise
+from typing import TYPE_CHECKING
 
 import torch
 
@@ -40,8 +42,15 @@ from distillhub.evaluate.rollout import gumbel_argmax, run_episodes
 from distillhub.learners.spec import HIDDEN_GAIN, LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward
 
-__all__ = ["PPOConfig", "PPO_FIELDS", "PolicyResult", "BatchedPPO", "UnsupportedTaskError", "check_trainable",
-           "shape_key"]
+__all__ = [
+    "PPO_FIELDS",
+    "BatchedPPO",
+    "PPOConfig",
+    "PolicyResult",
+    "UnsupportedTaskError",
+    "check_trainable",
+    "shape_key",
+]
 
 Params = tuple[torch.Tensor, ...]
 
@@ -51,7 +60,29 @@ PPO_FIELDS = ("n_envs", "n_steps", "policy_epochs", "minibatch", "gamma", "gae_l
 """The fields of :class:`PPOConfig`: these settings of :class:`~distillhub.distill.settings.PPOSettings`."""
 
 
-class _PPOConfigMethods:
+if TYPE_CHECKING:
+    @dataclass(frozen=True)
+    class _PPOFields:
+        """The fields ``make_dataclass`` gives :class:`PPOConfig` below, spelled out for the type checker, which
+        cannot follow ``make_dataclass`` (their defaults are ``PPOSettings``', as there)."""
+
+        n_envs: int = PPOSettings.n_envs
+        n_steps: int = PPOSettings.n_steps
+        policy_epochs: int = PPOSettings.policy_epochs
+        minibatch: int = PPOSettings.minibatch
+        gamma: float = PPOSettings.gamma
+        gae_lambda: float = PPOSettings.gae_lambda
+        clip: float = PPOSettings.clip
+        ent_coef: float = PPOSettings.ent_coef
+        vf_coef: float = PPOSettings.vf_coef
+        max_grad_norm: float = PPOSettings.max_grad_norm
+        lr: float = PPOSettings.lr
+        adam_eps: float = PPOSettings.adam_eps
+else:
+    _PPOFields = object
+
+
+class _PPOConfigMethods(_PPOFields):
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
@@ -80,10 +111,14 @@ class _PPOConfigMethods:
         return asdict(self)
 
 
-PPOConfig = make_dataclass(
-    "PPOConfig", [(f.name, f.type, field(default=f.default)) for f in fields(PPOSettings) if f.name in PPO_FIELDS],
-    bases=(_PPOConfigMethods,), frozen=True,
-    namespace={"__module__": __name__, "__doc__": """PPO's algorithm settings for ground truth (frozen): the fields
+if TYPE_CHECKING:
+    class PPOConfig(_PPOConfigMethods):
+        """PPO's algorithm settings for ground truth (frozen): built by ``make_dataclass`` below."""
+else:
+    PPOConfig = make_dataclass(
+        "PPOConfig", [(f.name, f.type, field(default=f.default)) for f in fields(PPOSettings) if f.name in PPO_FIELDS],
+        bases=(_PPOConfigMethods,), frozen=True,
+        namespace={"__module__": __name__, "__doc__": """PPO's algorithm settings for ground truth (frozen): the fields
     :data:`PPO_FIELDS` of :class:`~distillhub.distill.settings.PPOSettings`, with their types, meanings and defaults
     (``distillhub rl cartpole``'s), so a cached result means what that command means; here every policy clips its
     own gradient norm."""})
@@ -129,7 +164,7 @@ def _critic_init(obs_dim: int, g: torch.Generator, *, h: int = 64, L: int = 2) -
     rounding depends on how many matrices the batch holds, a two-column one does not."""
     widths = [obs_dim] + [h] * L + [1]
     out: list[torch.Tensor] = []
-    for i, (a, b) in enumerate(zip(widths[:-1], widths[1:])):
+    for i, (a, b) in enumerate(pairwise(widths)):
         w = torch.empty(b, a)
         torch.nn.init.orthogonal_(w, gain=1.0 if i == len(widths) - 2 else HIDDEN_GAIN, generator=g)
         out += [w.T.contiguous(), torch.zeros(b)]
@@ -282,17 +317,18 @@ class BatchedPPO:
     @torch.no_grad()
     def _clip_grads(self) -> None:
         """``clip_grad_norm_`` per policy over its own weights and critic (as one PPORun clips its own)."""
-        c_norms = torch.stack([p.grad.flatten(1).norm(dim=1) for p in self.critic], dim=1)  # [P, 6]
+        # c_norms [P, 6]; every weight has its gradient here (after backward), hence the ignores
+        c_norms = torch.stack([p.grad.flatten(1).norm(dim=1) for p in self.critic], dim=1)  # type: ignore[union-attr]
         coef = torch.empty(self.P)
         for g in self.groups:
-            norms = torch.cat([torch.stack([p.grad.flatten(1).norm(dim=1) for p in g.params], dim=1),
-                               c_norms[g.rows]], dim=1)
+            own = torch.stack([p.grad.flatten(1).norm(dim=1) for p in g.params], dim=1)  # type: ignore[union-attr]
+            norms = torch.cat([own, c_norms[g.rows]], dim=1)
             coef[g.rows] = torch.clamp(self.c.max_grad_norm / (norms.norm(dim=1) + 1e-6), max=1.0)
         for g in self.groups:
             for p in g.params:
-                p.grad.mul_(coef[g.rows].reshape(-1, *[1] * (p.dim() - 1)))
+                p.grad.mul_(coef[g.rows].reshape(-1, *[1] * (p.dim() - 1)))  # type: ignore[union-attr]
         for p in self.critic:
-            p.grad.mul_(coef.reshape(-1, *[1] * (p.dim() - 1)))
+            p.grad.mul_(coef.reshape(-1, *[1] * (p.dim() - 1)))  # type: ignore[union-attr]
 
     def epoch_step(self) -> None:
         c = self.c
@@ -324,7 +360,8 @@ class BatchedPPO:
         def sample(logits: torch.Tensor, _generator) -> torch.Tensor:
             return gumbel_argmax(logits, torch.stack([torch.rand(logits.shape[1:], generator=g) for g in gens]))
 
-        return run_episodes(self.logits, env, None, sample=sample)
+        # no shared generator: the env and ``sample`` draw from each row's own
+        return run_episodes(self.logits, env, None, sample=sample)  # type: ignore[arg-type]
 
 
 def train_policies(task: Task, members: Sequence[tuple[LearnerSpec, int]], *, env_steps: int,

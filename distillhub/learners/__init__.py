@@ -1,6 +1,12 @@
 """Learners: specs, distributions and batched stacks."""
 
-from distillhub.learners.distributions import DISTRIBUTIONS, Distribution, get_distribution, grid_distributions, parse_arch_grid
+from distillhub.learners.distributions import (
+    DISTRIBUTIONS,
+    Distribution,
+    get_distribution,
+    grid_distributions,
+    parse_arch_grid,
+)
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import LearnerBatch, MLPStack, mlp_forward, sgd_step
 

@@ -17,7 +17,14 @@ from distillhub.errors import InvalidSpecError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import MAX_GRID_VALUES
 
-__all__ = ["Distribution", "DISTRIBUTIONS", "get_distribution", "parse_arch_grid", "grid_distributions", "space_distribution"]
+__all__ = [
+    "DISTRIBUTIONS",
+    "Distribution",
+    "get_distribution",
+    "grid_distributions",
+    "parse_arch_grid",
+    "space_distribution",
+]
 
 
 @dataclass(frozen=True)
@@ -110,7 +117,7 @@ def _parse_axis(key: str, text: str) -> list[int]:
                 return list(range(lo, hi + 1))
             if lo < 1:
                 raise ValueError
-            values = []
+            values: list[int] = []
             v = lo
             while v <= hi and len(values) <= MAX_GRID_VALUES:
                 values.append(v)

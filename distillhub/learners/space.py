@@ -95,7 +95,7 @@ class Range:
 
     def sample(self, rng: np.random.Generator) -> Any:
         if self.integer and not self.log:
-            return int(rng.integers(self.low, self.high + 1))
+            return int(rng.integers(int(self.low), int(self.high) + 1))
         if self.integer:  # log-uniform over the integers: each integer gets the mass of [v - 1/2, v + 1/2)
             lo, hi = math.log(self.low - 0.5), math.log(self.high + 0.5)
             return min(self.high, max(self.low, round(math.exp(rng.uniform(lo, hi)))))
@@ -159,7 +159,7 @@ class SearchSpace:
 
     # ------------------------------------------------------------------ specs
     def base_spec(self) -> LearnerSpec:
-        base = {"family": self.family, **({"act": "relu"} if self.family == "nature_cnn" else {})}
+        base: dict[str, Any] = {"family": self.family, **({"act": "relu"} if self.family == "nature_cnn" else {})}
         try:
             return LearnerSpec(**base)
         except InvalidSpecError as exc:

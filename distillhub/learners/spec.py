@@ -9,12 +9,20 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import asdict, dataclass, replace
+from itertools import pairwise
 from typing import Any
 
 from distillhub.errors import InvalidSpecError
 
-__all__ = ["LearnerSpec", "ACTIVATIONS", "ACTIVATION_ALIASES", "INITS", "HIDDEN_GAIN", "OUTPUT_GAIN",
-           "LEAKY_RELU_SLOPE"]
+__all__ = [
+    "ACTIVATIONS",
+    "ACTIVATION_ALIASES",
+    "HIDDEN_GAIN",
+    "INITS",
+    "LEAKY_RELU_SLOPE",
+    "OUTPUT_GAIN",
+    "LearnerSpec",
+]
 
 # ``linear`` is no activation at all (the identity); ``leaky_relu`` has torch's default slope
 ACTIVATIONS = ("tanh", "relu", "linear", "elu", "leaky_relu")
@@ -55,7 +63,8 @@ class LearnerSpec:
 
     L: int = 2
     h: int = 64
-    act: str | None = None  # tanh for mlp, relu for nature_cnn
+    # None picks the family's (tanh for mlp, relu for nature_cnn): after __post_init__ it is always a name
+    act: str = None  # type: ignore[assignment]
     init: str = "orthogonal"
     gain: float | None = None
     out_gain: float = OUTPUT_GAIN
@@ -104,7 +113,7 @@ class LearnerSpec:
         if self.family == "nature_cnn":
             return 2 * (sum(m for _, m in _NATURE_CNN_BODY) + 512 * out_dim)
         w = self.widths(in_dim, out_dim)
-        return sum(2 * a * b for a, b in zip(w[:-1], w[1:]))
+        return sum(2 * a * b for a, b in pairwise(w))
 
     def widths(self, in_dim: int, out_dim: int) -> list[int]:
         if self.family != "mlp":
@@ -115,7 +124,7 @@ class LearnerSpec:
         if self.family == "nature_cnn":
             return sum(p for p, _ in _NATURE_CNN_BODY) + 512 * out_dim + out_dim
         w = self.widths(in_dim, out_dim)
-        return sum(a * b + b for a, b in zip(w[:-1], w[1:]))
+        return sum(a * b + b for a, b in pairwise(w))
 
     def __str__(self) -> str:
         parts = [f"L={self.L}", f"h={self.h}"] if self.family == "mlp" else []

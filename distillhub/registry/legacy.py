@@ -151,11 +151,13 @@ def _game_from_path(path: str | None) -> str | None:
     return None
 
 
-def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None, families=None) -> Task:
-    """The task whose family recognises the shapes of an authors' file's tensors."""
+def _infer_task(x: torch.Tensor, y: torch.Tensor, path: Path, hint: str | None, families=None, *,
+                where: str | None = None) -> Task:
+    """The task whose family recognises the shapes of an authors' file's tensors (``where`` starts a
+    family's error line)."""
     from distillhub.families import families as all_families
 
-    where = f"{path}: cannot infer the task from x {list(x.shape)} and y {list(y.shape)}"
+    where = where or f"{path}: cannot infer the task from x {list(x.shape)} and y {list(y.shape)}"
     for fam in families or all_families():
         task = fam.infer_legacy_task(x, y, hint, where)
         if task is not None:
@@ -221,7 +223,7 @@ def import_legacy(
         x, y = raw["distiller.x"].float(), raw["distiller.y_mean"].float()
         lr = raw["distiller.inner_lr"].float().reshape(())
         extras["y_logstd"] = raw["distiller.y_logstd"].float().reshape(1, -1).contiguous()
-        task = task or get_family("mujoco").infer_legacy_task(x, y, hint, str(path))  # the MuJoCo checkpoint format
+        task = task or _infer_task(x, y, path, hint, [get_family("mujoco")], where=str(path))  # the MuJoCo format
     else:
         missing = [key for key in ("x", "y", "inner_lr") if key not in raw]
         if missing:
