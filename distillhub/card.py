@@ -159,7 +159,7 @@ def _check_fields(meta: dict[str, Any], source: str) -> None:
         if key in opt and not (opt[key] == want and type(opt[key]) is not bool):
             raise InvalidDatasetError(
                 f"{source}: field `inner_optimizer.{key}` is {opt[key]!r}, but distillhub trains learners with one "
-                "plain SGD step on the MSE (SPEC section 4: name sgd, steps 1, loss mse, momentum 0); a dataset "
+                "plain SGD step on the MSE (docs/protocol.md#inner-training: name sgd, steps 1, loss mse, momentum 0); a dataset "
                 "distilled for another inner optimiser would be scored wrongly", field=f"inner_optimizer.{key}")
     if not isinstance(meta["provenance"]["kind"], str):
         raise bad("provenance.kind", "a string", meta["provenance"]["kind"])

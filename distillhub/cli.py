@@ -62,12 +62,18 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         with memory_limit_of(getattr(args, "memory_limit", None)):
-            return COMMANDS[args.command].run(args)
+            rc = COMMANDS[args.command].run(args)
+        sys.stdout.flush()  # a reader that left shows up here, as a BrokenPipeError
+        return rc
     except DistillhubError as exc:
         if os.environ.get("DISTILLHUB_DEBUG"):
             raise
         print(f"distillhub {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `distillhub show NAME | head`: the reader left, which is no error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so the interpreter's final flush does not complain
+        return 0
     except OSError as exc:  # the machine refused (a read-only or full disk, a file where a folder should be)
         if os.environ.get("DISTILLHUB_DEBUG"):
             raise

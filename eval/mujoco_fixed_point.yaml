@@ -1,5 +1,5 @@
 # The authors' eight MuJoCo datasets under two estimates of the observation statistics they lack,
-# beside the paper's Table 4 (SPEC section 5). `warmup`: the trained learners play one episode each
+# beside the paper's Table 4. `warmup`: the trained learners play one episode each
 # (capped at 1000 steps) through a running normaliser from mean 0 / variance 1, which is then frozen.
 # `fixed-point`: from those statistics, the same learners play 1000 steps each under the frozen
 # statistics and the states they visit are pooled into them, until the statistics move less than 1%
@@ -16,7 +16,7 @@ n_learners: 20
 n_episodes: 5
 seed: 0
 notes:
-  - "Paper columns: Table 4 of the paper (MuJoCo -v4, k = 64; mean ± std over 5 distillations or 5 RL agents; the paper does not say how many episodes per cell), quoted from SPEC section 5 and rounded to one decimal here (exact in the CSV/JSON)."
+  - "Paper columns: Table 4 of the paper (MuJoCo -v4, k = 64; mean ± std over 5 distillations or 5 RL agents; the paper does not say how many episodes per cell), quoted from the paper and rounded to one decimal here (exact in the CSV/JSON)."
   - "warm-up / fixed-point: this project's evaluation of the authors' files, 20 learners x 5 episodes per cell, actions sampled; std is across learners (the paper's std is across distillations). Each row's note (CSV/JSON) gives the fixed-point iterations run, the final relative change and the residual."
   - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std of its full distillation column; the last row counts the environments within."
   - "The authors' MuJoCo script (upstream src/mujoco_distillation, read, not run) pins gymnasium 1.1.1, whose VectorWrapper.step never calls the step_wait their VecNormalize overrides, so only reset observations went through their normaliser; and it recreates the environments (and the normaliser) with probability 1/10 every meta-epoch. Which statistics produced the published files is therefore uncertain."

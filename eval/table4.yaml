@@ -1,5 +1,5 @@
 # Table 4 of the paper: MuJoCo environments x {Random, RL, Full distillation}, the paper's numbers
-# (SPEC section 5) beside this project's. Random: the uniform random agent. RL: distillhub's PPO
+# beside this project's. Random: the uniform random agent. RL: distillhub's PPO
 # baseline (`distillhub rl mujoco`), where a run exists on this CPU (its run summary is read, not
 # re-run). Full distillation: distillhub's own PPMO datasets (frozen observation statistics shipped in
 # the artifact) and the authors' published k=64 datasets (no statistics shipped: estimated, see
@@ -19,9 +19,9 @@ n_learners: 20
 n_episodes: 5
 seed: 0
 notes:
-  - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), quoted from SPEC section 5, one decimal here (exact in the CSV/JSON)."
+  - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), one decimal here (exact in the CSV/JSON)."
   - "distillhub's distillation exists for Reacher-v4 (20 min) and InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), RL (PPO) for Reacher-v4: each one run on this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet."
-  - "The authors' datasets ship no observation statistics: their cells estimate them by a 1000-step warm-up with a running normaliser, then frozen (SPEC section 2). The learners' own fixed point (--obs-norm fixed-point) is compared with it in eval/results/mujoco_fixed_point.md: better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d, so the warm-up stays here; neither reaches the paper on more than one environment."
+  - "The authors' datasets ship no observation statistics: their cells estimate them by a 1000-step warm-up with a running normaliser, then frozen. The learners' own fixed point (--obs-norm fixed-point) is compared with it in eval/results/mujoco_fixed_point.md: better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d, so the warm-up stays here; neither reaches the paper on more than one environment."
   - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std for that column."
 rows:
   - label: Ant-v4

@@ -61,3 +61,16 @@ def test_nas_example_prints_a_ranking():
     assert len(lines) == 4
     means = [float(line.split()[-3]) for line in lines]
     assert means == sorted(means, reverse=True)
+
+
+def test_a_reader_that_leaves_the_pipe_early_is_no_error():
+    """`distillhub show NAME | head -2`: once head has its lines the rest of the output has nowhere to go."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "distillhub", "show", "distillhub/cartpole-2d-k3"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before the child has written anything: every write of its output fails
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0 and err == "", err

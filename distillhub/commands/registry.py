@@ -9,6 +9,7 @@ import argparse
 
 from distillhub.commands.base import Command, Parser, positive
 from distillhub.errors import InvalidSpecError
+from distillhub.registry.index import NAMESPACES
 
 
 def _print_frame(df, as_json: bool, empty: str) -> None:
@@ -23,7 +24,7 @@ def _print_frame(df, as_json: bool, empty: str) -> None:
 def _list_args(ls: Parser) -> None:
     ls.add_argument("--task", help="only this task, e.g. cartpole-3d or centipede")
     ls.add_argument("--k", type=positive, help="only datasets with k instances")
-    ls.add_argument("--namespace", choices=["distillhub", "rl2sl"], help="only this namespace")
+    ls.add_argument("--namespace", choices=NAMESPACES, help="only this namespace")
     ls.add_argument("--tag", help="only datasets carrying this tag (e.g. atari, mujoco, paper)")
     ls.add_argument("--json", action="store_true", help="print JSON")
 

@@ -1,6 +1,6 @@
 """Atari with the paper's preprocessing, batched through ale-py's ``AtariVectorEnv`` (C++ threads).
 
-Settings (SPEC section 2): ``NoFrameskip-v4`` semantics (no sticky actions, minimal action set),
+Settings (docs/protocol.md#environments): ``NoFrameskip-v4`` semantics (no sticky actions, minimal action set),
 up to 30 random no-ops at reset, frame skip 4 with a max over the last two frames, 84x84
 grayscale scaled to [0, 1], 4 stacked frames; no life-loss termination, no fire-on-reset, no
 reward clipping (the score is the raw game score).

@@ -1,4 +1,4 @@
-"""N-D cart-pole: N independent classic cart-poles driven by one discrete action (SPEC section 2).
+"""N-D cart-pole: N independent classic cart-poles driven by one discrete action (docs/protocol.md#environments).
 
 Two implementations of the same dynamics:
 

@@ -63,7 +63,7 @@ def mse_per_learner(out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
 
 
 def sgd_step(params: Params, x: torch.Tensor, y: torch.Tensor, lr: torch.Tensor | float, act: str) -> Params:
-    """One plain SGD step of every stacked learner on the whole of ``(x, y)`` (SPEC section 4).
+    """One plain SGD step of every stacked learner on the whole of ``(x, y)`` (docs/protocol.md#inner-training).
 
     Built on ``torch.func.grad``; when ``x``, ``y`` or ``lr`` require grad, the result stays
     differentiable with respect to them (PPMO backpropagates through this step).
