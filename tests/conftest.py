@@ -70,3 +70,16 @@ def isolated_cache(tmp_path_factory, monkeypatch) -> Path:
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setenv("HF_HUB_DISABLE_TELEMETRY", "1")
     return cache
+
+
+@pytest.fixture
+def hf_env(tmp_path, monkeypatch) -> dict[str, str]:
+    """huggingface_hub's settings for the CLI's subprocesses, and its cache (read at import into
+    ``huggingface_hub.constants``) in ``tmp_path/hf-home/hub`` for this process too: hf sources fill it."""
+    constants = pytest.importorskip("huggingface_hub.constants")
+    env = {"HF_TOKEN": "test-token", "HF_XET_CACHE": str(tmp_path / "xet"), "HF_XET_TELEMETRY_ENABLED": "0",
+           "HF_HUB_DISABLE_TELEMETRY": "1", "HF_HOME": str(tmp_path / "hf-home")}
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "hf-home/hub"))
+    return env

@@ -29,19 +29,6 @@ ROOT = Path(__file__).resolve().parents[1]
 BUNDLED = ROOT / "distillhub/data/cartpole-2d-k3"
 
 
-@pytest.fixture
-def hf_env(tmp_path, monkeypatch):
-    """huggingface_hub's settings for the CLI's subprocesses, and its cache (read at import into
-    ``huggingface_hub.constants``) in ``tmp_path`` for this process too: hf sources fill that cache."""
-    constants = pytest.importorskip("huggingface_hub.constants")
-    env = {"HF_TOKEN": "test-token", "HF_XET_CACHE": str(tmp_path / "xet"), "HF_XET_TELEMETRY_ENABLED": "0",
-           "HF_HUB_DISABLE_TELEMETRY": "1", "HF_HOME": str(tmp_path / "hf-home")}
-    for k, v in env.items():
-        monkeypatch.setenv(k, v)
-    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "hf-home/hub"))
-    return env
-
-
 def _index_with(tmp_path: Path, name: str, mutate) -> Path:
     """A private index holding one card derived from a real one."""
     src = ROOT / "cards/rl2sl/cartpole-3d-k4.md"

@@ -108,15 +108,8 @@ def test_folder_source_pulls_a_local_artifact_relative_to_its_card(tmp_path, mon
 
 # ------------------------------------------------------------------------------------------ hf: the Hub's own cache
 @pytest.fixture
-def hub(tmp_path, monkeypatch):
-    """The Hub-protocol server, and huggingface_hub's cache in ``tmp_path/hf-home/hub`` both for this process
-    (``HF_HUB_CACHE`` was read at import into ``huggingface_hub.constants``) and for the CLI's subprocesses."""
-    constants = pytest.importorskip("huggingface_hub.constants")
-    env = {"HF_TOKEN": "test-token", "HF_XET_CACHE": str(tmp_path / "xet"), "HF_XET_TELEMETRY_ENABLED": "0",
-           "HF_HUB_DISABLE_TELEMETRY": "1", "HF_HOME": str(tmp_path / "hf-home")}
-    for k, v in env.items():
-        monkeypatch.setenv(k, v)
-    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "hf-home/hub"))
+def hub(hf_env, monkeypatch):
+    """The Hub-protocol server, with huggingface_hub's cache in ``tmp_path`` (the ``hf_env`` fixture)."""
     with HubServer() as server:
         monkeypatch.setenv("HF_ENDPOINT", server.endpoint)
         yield server
@@ -188,14 +181,18 @@ def test_a_changed_copy_in_huggingface_hubs_cache_is_downloaded_again(hub, tmp_p
 
 
 # ------------------------------------------------------------------------------------------ startup
+REFUSE_TORCH = textwrap.dedent("""
+    import importlib.abc, sys
+    class Refuse(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name.split(".")[0] in ("torch", "scipy"):
+                raise ImportError(name + " must not be imported")
+    sys.meta_path.insert(0, Refuse())
+""")
+
+
 def test_list_search_show_import_neither_torch_nor_scipy():
-    script = textwrap.dedent("""
-        import importlib.abc, sys
-        class Refuse(importlib.abc.MetaPathFinder):
-            def find_spec(self, name, path=None, target=None):
-                if name.split(".")[0] in ("torch", "scipy"):
-                    raise ImportError(name + " must not be imported")
-        sys.meta_path.insert(0, Refuse())
+    script = REFUSE_TORCH + textwrap.dedent("""
         from distillhub.registry.ops import list_datasets, search, show
         assert len(list_datasets()) > 20 and len(search("centipede")) == 4
         assert show("centipede-k10")["meta"]["k"] == 10
@@ -209,13 +206,7 @@ def test_list_search_show_import_neither_torch_nor_scipy():
 @pytest.mark.parametrize("argv", [["--help"], ["list"], ["search", "centipede"], ["show", "distillhub/cartpole-2d-k3"],
                                   ["distill", "gym", "--help"]])
 def test_the_cli_answers_with_torch_and_scipy_unimportable(argv):
-    script = textwrap.dedent("""
-        import importlib.abc, sys
-        class Refuse(importlib.abc.MetaPathFinder):
-            def find_spec(self, name, path=None, target=None):
-                if name.split(".")[0] in ("torch", "scipy"):
-                    raise ImportError(name + " must not be imported")
-        sys.meta_path.insert(0, Refuse())
+    script = REFUSE_TORCH + textwrap.dedent("""
         from distillhub.cli import main
         sys.exit(main(sys.argv[1:]))
     """)
