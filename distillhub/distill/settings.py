@@ -57,7 +57,8 @@ class _Common:
     adam_eps: float = 1e-5
     """Adam epsilon."""
     time_budget_s: float = 0.0
-    """Stop after this many seconds of training (0: no limit; the run then stops at meta_epochs)."""
+    """Stop after this many seconds of training steps (0: no limit; the run then stops at meta_epochs). Periodic
+    evaluations, checkpoints and the final evaluation are not counted, so wall time is longer."""
     eval_every: int = 100
     """Evaluate the current policy/dataset every this many (meta-)epochs."""
     eval_learners: int = 50
