@@ -148,16 +148,8 @@ class AtariFamily(TaskFamily):
 
         return CNNBatch([spec] * n_copies, params, 0, {}).forward
 
-    def initial_states(self, task, env, k, n_envs, g):
-        import torch
-
-        states = env.reset(g)
-        while states.shape[0] < k:  # more instances than environments: take later frames too
-            states = torch.cat([states, env.step(torch.zeros(n_envs, dtype=torch.long))[0]])
-        return states[:k].clone()
-
     # ------------------------------------------------------------------ datasets
-    def check_extras(self, ds, where: str) -> None:
+    def check_encoder(self, ds, where: str) -> None:
         from distillhub.learners.cnn import N_LAYERS, _shapes, encoder_keys
 
         task = ds.task
@@ -180,10 +172,6 @@ class AtariFamily(TaskFamily):
                 if tuple(ds.extras[key].shape) != tuple(shape):
                     raise InvalidDatasetError(f"{where}: `{key}` has shape {list(ds.extras[key].shape)}, but alpha_a's "
                                               f"layer {i} needs {list(shape)}", field=key)
-        for key in ("obs_mean", "obs_var"):
-            if key in ds.extras:
-                raise InvalidDatasetError(f"{where}: tensor `{key}` holds MuJoCo observation statistics, but {task.label} "
-                                          "observations are not normalised", field=key)
 
     def card_meta(self, meta: dict[str, Any], extras: dict[str, Any]) -> None:
         layers = {k.split(".")[1] for k in extras or {} if k.startswith("encoder.")}

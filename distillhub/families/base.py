@@ -169,7 +169,19 @@ class TaskFamily:
 
     # ------------------------------------------------------------------ datasets
     def check_extras(self, ds, where: str) -> None:
-        """Refuse tensors or card fields that do not belong to this family's datasets."""
+        """Refuse tensors or card fields that do not belong to this family's datasets: the encoder
+        (:meth:`check_encoder`) and observation statistics where observations are not normalised."""
+        from distillhub.errors import InvalidDatasetError
+
+        self.check_encoder(ds, where)
+        if not self.normalises_observations:
+            for key in ("obs_mean", "obs_var"):
+                if key in ds.extras:
+                    raise InvalidDatasetError(f"{where}: tensor `{key}` holds MuJoCo observation statistics, but "
+                                              f"{ds.task.label} observations are not normalised", field=key)
+
+    def check_encoder(self, ds, where: str) -> None:
+        """Refuse an encoder: this family's learners have none (Atari's checks the level's layers instead)."""
         from distillhub.errors import InvalidDatasetError
 
         task, meta = ds.task, ds.card.meta
@@ -181,11 +193,6 @@ class TaskFamily:
         if encoder:
             raise InvalidDatasetError(f"{where}: tensor `{encoder[0]}` is an encoder weight, but {task.label} "
                                       "learners have no encoder", field=encoder[0])
-        if not self.normalises_observations:
-            for key in ("obs_mean", "obs_var"):
-                if key in ds.extras:
-                    raise InvalidDatasetError(f"{where}: tensor `{key}` holds MuJoCo observation statistics, but "
-                                              f"{task.label} observations are not normalised", field=key)
 
     def size_hint(self, task: Task, n: int) -> str:
         """For an observation size ``n`` that does not fit ``task``: a hint naming what does, or ''."""

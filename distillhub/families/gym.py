@@ -127,17 +127,13 @@ class GymFamily(TaskFamily):
         return uniform_box_sampler(task.env_id, device)
 
 
-def _bounds(task):
+def _bounds(task, space):
+    """The float32 ``(low, high)`` of a continuous task's action ``space`` (None for discrete actions)."""
     import torch
 
-    env = _make(task.env_id)
-    try:
-        space = env.action_space
-        if task.action_space != "continuous":
-            return None
-        return tuple(torch.as_tensor(b, dtype=torch.float32) for b in (space.low, space.high))
-    finally:
-        env.close()
+    if task.action_space != "continuous":
+        return None
+    return tuple(torch.as_tensor(b, dtype=torch.float32) for b in (space.low, space.high))
 
 
 def _actions(task, bounds, actions):
@@ -165,7 +161,7 @@ class GymEpisodes:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     self.env = gym.make_vec(task.env_id, num_envs=self.n_envs, vectorization_mode="sync")
-                self.bounds = _bounds(task)
+                self.bounds = _bounds(task, self.env.single_action_space)
 
             def _to_obs(self, raw):
                 return torch.as_tensor(raw, dtype=torch.float32).reshape(*self.batch_shape, -1).to(self.device)
@@ -189,7 +185,7 @@ class GymTrainEnv:
         self.task = task
         self.limit = made[0].spec.max_episode_steps if made[0].spec else None
         self.envs = [e.unwrapped for e in made]  # the step limit is counted here, not by TimeLimit
-        self.bounds = _bounds(task)
+        self.bounds = _bounds(task, made[0].action_space)
         self.steps = [0] * n_envs
         self.obs: list[Any] = [None] * n_envs
 
