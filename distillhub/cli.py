@@ -6,6 +6,13 @@ import argparse
 import os
 import sys
 
+# torch reads OMP_NUM_THREADS once, when it is first imported, and some kernels keep that first count's
+# blocking even after torch.set_num_threads. Every hot path runs on one thread (evaluation chunks,
+# training at --threads 1), and Ray starts its workers with OMP_NUM_THREADS=1: starting torch here the
+# same way makes a run in this process compute, bit for bit, what it computes as a Ray task. A value
+# the user set is kept.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 from distillhub.commands import curves, evaluate, fidelity, legacy, registry, training
 from distillhub.commands.base import Command, Parser
 from distillhub.errors import DistillhubError, one_line
@@ -21,6 +28,8 @@ EPILOG = """examples:
   distillhub rl cartpole --dims 2
   distillhub rl mujoco --env Reacher-v4
   distillhub fidelity cartpole-2d-k3 --space mlp --n-archs 200 --ppo-steps 100000 --seeds 3 --jobs 2
+  distillhub table eval/table1.yaml --executor ray --ray-address auto
+  distillhub distill cartpole --dims 2 --k 3 --seeds 0..4 --executor ray
 
 Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
 

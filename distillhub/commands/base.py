@@ -107,6 +107,31 @@ def add_output_args(p: argparse.ArgumentParser) -> None:
     add_memory_arg(p)
 
 
+def add_executor_args(p: argparse.ArgumentParser, what: str = "chunks of learners", *, workers: bool = True) -> None:
+    """``--executor``, ``--ray-address`` and ``--workers``: where the work runs (see :mod:`distillhub.executors`)."""
+    g = p.add_argument_group("where it runs")
+    g.add_argument("--executor", choices=["local", "ray"], default=None,
+                   help=f"run the {what} here (local, the default) or as Ray tasks (ray: a local Ray, or the "
+                   "cluster of --ray-address or RAY_ADDRESS); the numbers are the same either way")
+    g.add_argument("--ray-address", metavar="ADDRESS",
+                   help="a running Ray cluster to use (auto, or ray://HOST:10001 for Ray Client); implies --executor ray")
+    if not workers:
+        return
+    g.add_argument("--workers", type=positive, metavar="N",
+                   help="local: run N jobs at once in worker processes (default: one, in this process); "
+                   "ray without an address: the local Ray's CPUs (default: all)")
+
+
+def executor_from(args: argparse.Namespace):
+    """The executor ``--executor``/``--ray-address``/``--workers`` name (None: the default, here)."""
+    name, address, workers = getattr(args, "executor", None), getattr(args, "ray_address", None), getattr(args, "workers", None)
+    if name is None and address is None and workers is None:
+        return None
+    from distillhub.executors import get_executor
+
+    return get_executor(name, address=address, workers=workers)
+
+
 def check_output(path: str | None) -> None:
     """Refuse an ``--output`` that cannot be written before any work is done: a folder, a file whose
     folder is a file, a name too long, a folder that is not writable."""

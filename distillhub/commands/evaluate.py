@@ -5,7 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 
-from distillhub.commands.base import Command, Parser, add_output_args, check_output, emit, positive, seed
+from distillhub.commands.base import (
+    Command,
+    Parser,
+    add_executor_args,
+    add_output_args,
+    check_output,
+    emit,
+    executor_from,
+    positive,
+    seed,
+)
 from distillhub.errors import InvalidSpecError
 
 # EvalOptions field -> the `eval` flag's dest that sets it (every field has one; tests hold it to that)
@@ -55,7 +65,9 @@ def _eval_args(e: Parser) -> None:
                    "threads alongside the CNN, so it plays a gymnasium-made dataset (the authors') faster")
     e.add_argument("--max-envs", type=positive, default=20_000, metavar="N",
                    help="most episodes played at once; learners are trained and played in chunks of "
-                   "max-envs / episodes (default: 20000)")
+                   "max-envs / episodes (default: 20000); each chunk after the first has seeds of its own, so "
+                   "--max-envs is part of a cell's settings, like --seed")
+    add_executor_args(e)
     add_output_args(e)
 
 
@@ -91,6 +103,7 @@ def run_eval(args: argparse.Namespace) -> int:
         return datasets
 
     progress = not args.no_progress
+    executor = executor_from(args)
     wide = None
     if args.arch_grid is not None:  # `--arch-grid ""` is a malformed grid, not "no grid"
         if args.precision != "float32" or args.pipeline != "dataset":
@@ -100,7 +113,8 @@ def run_eval(args: argparse.Namespace) -> int:
         datasets = load_all()
         import pandas as pd
 
-        long = pd.concat([evaluate_arch_grid(ds, grid, opts, base=base, paper_rows=args.paper_rows, progress=progress)
+        long = pd.concat([evaluate_arch_grid(ds, grid, opts, base=base, paper_rows=args.paper_rows, progress=progress,
+                                             executor=executor)
                           for ds in datasets], ignore_index=True)
         if len(datasets) == 1:
             wide = grid_pivot(long)
@@ -109,7 +123,7 @@ def run_eval(args: argparse.Namespace) -> int:
         if not names:
             raise InvalidSpecError("--dist is empty; name at least one distribution, e.g. --dist lambda")
         dists = [get_distribution(n) for n in names]  # fail on a bad name before loading or running anything
-        long = evaluate_table(load_all(), dists, opts, progress=progress)
+        long = evaluate_table(load_all(), dists, opts, progress=progress, executor=executor)
     emit(render_eval(long, wide, args.format), args.output)
     return 0
 
@@ -123,6 +137,7 @@ def _table_args(t: Parser) -> None:
     t.add_argument("--results-dir", metavar="DIR", help="where to write NAME.md/.csv/.json (default: eval/results)")
     t.add_argument("--plot-only", action="store_true",
                    help="only re-draw NAME.png (heatmap or grouped bars) from the saved NAME.csv; evaluates nothing")
+    add_executor_args(t, "cells' chunks (and a fidelity study's ground truth)")
     add_output_args(t)
 
 
@@ -143,7 +158,7 @@ def run_table(args: argparse.Namespace) -> int:
         print(f"wrote {png}" if png else f"{exp.name}: a {exp.kind} table has no picture; its numbers read better")
         return 0
     long, wide = run_experiment(exp, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
-                                device=args.device, progress=not args.no_progress)
+                                device=args.device, progress=not args.no_progress, executor=executor_from(args))
     paths = write_results(exp, long, wide, out_dir)
     emit((exp.title + "\n" if args.format == "table" else "") + render(long, wide, args.format), args.output)
     picture = " and .png" if any(p.suffix == ".png" for p in paths) else ""

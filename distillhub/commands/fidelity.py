@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from distillhub.commands.base import Command, Parser
+from distillhub.commands.base import Command, Parser, add_executor_args, executor_from
 
 
 def _fidelity_args(fi: Parser) -> None:
@@ -22,6 +22,7 @@ def _fidelity_args(fi: Parser) -> None:
     add_settings_arguments(fi, FidelitySettings)
     add_settings_arguments(fi.add_argument_group("ground-truth PPO (defaults: distillhub rl cartpole's)"), PPOSettings,
                            skip=tuple(f.name for f in dataclasses.fields(PPOSettings) if f.name not in PPO_FIELDS))
+    add_executor_args(fi, "ground truth's PPO chunks and the one-step cells (local: --jobs processes)", workers=False)
 
 
 def run_fidelity(args: argparse.Namespace) -> int:
@@ -30,7 +31,7 @@ def run_fidelity(args: argparse.Namespace) -> int:
     from distillhub.fidelity.study import FidelitySettings, run_fidelity
 
     settings, ppo = settings_from_args(FidelitySettings, args), settings_from_args(PPOConfig, args)
-    result = run_fidelity(args.dataset, settings, ppo=ppo, progress=not args.no_progress)
+    result = run_fidelity(args.dataset, settings, ppo=ppo, progress=not args.no_progress, executor=executor_from(args))
     out = Path(args.out) if args.out else Path("runs") / f"fidelity-{result.dataset.replace('/', '-')}"
     paths = result.write(out)
     print(result.summary() + "\n\n" + result.table().to_string())

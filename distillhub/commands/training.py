@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from distillhub.commands.base import Command, Parser
+from distillhub.commands.base import Command, Parser, add_executor_args, executor_from
 
 # family -> (what it is, an example command), for the built-in families' --help; any other registered
 # family (the generic gymnasium one, a plug-in's) is described by its own `summary`
@@ -36,6 +36,15 @@ def _add_families(p: Parser, settings: type, *, help_fmt: str, desc_fmt: str, ou
         f.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
         f.add_argument("--no-progress", action="store_true", help="hide the progress bar")
         add_settings_arguments(f, settings, family=fam.name)
+        f.add_argument("--seeds", metavar="SEEDS",
+                       help="several runs, one per seed (0..4 or 0,2,5), each in its own folder OUT-s<seed> and "
+                       "resumable there; with --executor ray they run as Ray tasks, one CPU (--threads) each")
+        if any(a.dest == "encoder_level" for a in f._actions) and settings.__name__ == "PPMOSettings":
+            f.add_argument("--ladder", metavar="LEVELS",
+                           help="Table 2's encoder ladder: PPMO at each encoder level in turn (4..0), each level "
+                           "started from the dataset of the level above (--init-from), in OUT-l<level>; a chain of "
+                           "dependent tasks under --executor ray")
+        add_executor_args(f, "runs of --seeds or --ladder")
 
 
 def _distill_args(d: Parser) -> None:
@@ -59,6 +68,9 @@ def run_distill(args: argparse.Namespace) -> int:
     run = PPMORun(settings, args.out or "runs/placeholder")
     if not args.out:
         run.out = Path("runs") / run.name
+    if args.seeds or getattr(args, "ladder", None):
+        return _many("ppmo", settings, run.out, args)
+    _one_run_here(args)
     ds = run.run(resume=args.resume, progress=not args.no_progress)
     r = ds.card.meta["results"][-1]
     print(f"{ds.name}: {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± {r['std']:.1f} "
@@ -73,10 +85,50 @@ def run_rl(args: argparse.Namespace) -> int:
     settings = settings_from_args(PPOSettings, args, family=args.family)
     run = PPORun(settings, "runs/placeholder")
     run.out = Path(args.out) if args.out else Path("runs") / f"ppo-{run.task.name}"
+    if args.seeds:
+        return _many("ppo", settings, run.out, args)
+    _one_run_here(args)
     res = run.run(resume=args.resume, progress=not args.no_progress)
     where = run.task.label
     print(f"PPO {where} after {run.epoch} epochs: {res['mean']:.1f} ± {res['std']:.1f} "
           f"({res['n_learners']} x {res['n_episodes']} episodes, sampled actions); run folder {run.out}")
+    return 0
+
+
+def _one_run_here(args: argparse.Namespace) -> None:
+    from distillhub.errors import DistillhubError
+
+    if args.executor or args.ray_address or args.workers:
+        raise DistillhubError("--executor, --ray-address and --workers place several runs (--seeds 0..4, or --ladder "
+                              "4..0 on Atari); one run trains here: drop them, or add --seeds")
+
+
+def _many(algorithm: str, settings, base: Path, args: argparse.Namespace) -> int:
+    """``--seeds`` or ``--ladder``: the runs as jobs of the executor, one line per run and one over them."""
+    from distillhub.distill import multirun
+    from distillhub.errors import DistillhubError
+
+    ladder = getattr(args, "ladder", None)
+    if ladder and args.seeds:
+        raise DistillhubError("--ladder and --seeds are one or the other: run a ladder per seed with --seed")
+    gpus = 1.0 if str(getattr(settings, "device", "cpu")).startswith("cuda") else 0.0
+    if ladder:
+        jobs = multirun.ladder_jobs(settings, multirun.parse_levels(ladder), lambda lv: base.with_name(f"{base.name}-l{lv}"),
+                                    num_gpus=gpus)
+    else:
+        jobs = multirun.seed_jobs(algorithm, settings, multirun.parse_seeds(args.seeds), base, num_gpus=gpus)
+    multirun.check_folders(jobs, resume=args.resume)
+    executor = executor_from(args)
+    from distillhub.executors import LocalExecutor
+
+    summaries = (executor or LocalExecutor()).run(jobs, desc=f"{len(jobs)} runs", unit="run", progress=not args.no_progress)
+    for job, sm in zip(jobs, summaries, strict=True):
+        r = sm["result"]
+        print(f"{job.label}: {sm['name']} {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± "
+              f"{r['std']:.1f} after {sm['epochs']} epochs ({sm['seconds']:.1f} s); run folder {sm['out']}")
+    if not ladder and len(summaries) > 1:
+        agg = multirun.summarise(summaries)
+        print(f"over {agg['n_runs']} seeds: {agg['mean']:.1f} ± {agg['std']:.1f} (mean ± std of the runs' means)")
     return 0
 
 

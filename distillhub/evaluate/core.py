@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -26,13 +26,28 @@ from distillhub.evaluate.guards import (
 from distillhub.evaluate.obsnorm import OBS_NORMS, ObsNorm, check_obs_norm
 from distillhub.evaluate.rollout import run_episodes
 from distillhub.evaluate.stats import summarize
+from distillhub.executors.base import Executor, Job
 from distillhub.learners.distributions import Distribution, get_distribution
 from distillhub.learners.stack import LearnerBatch
 from distillhub.limits import check_count
 
 __all__ = [
-    "OBS_NORMS", "PRECISIONS", "RANDOM_AGENT", "CellResult", "cell_seeds", "evaluate", "evaluate_random", "play_dtype", "play_task",
-    "score_policies", "scoring_task",
+    "OBS_NORMS",
+    "PRECISIONS",
+    "RANDOM_AGENT",
+    "CellPlan",
+    "CellResult",
+    "ChunkResult",
+    "cell_seeds",
+    "chunk_seeds",
+    "evaluate",
+    "evaluate_random",
+    "plan_cell",
+    "play_dtype",
+    "play_task",
+    "run_chunk",
+    "score_policies",
+    "scoring_task",
 ]
 
 RANDOM_AGENT = "random-agent"
@@ -157,12 +172,17 @@ def evaluate(
     env: str | Task | None = None,
     precision: str = "float32",
     pipeline: str | None = None,
+    executor: str | Executor | None = None,
 ) -> CellResult:
     """Score ``n_learners`` learners from ``distribution``, each trained one step on ``dataset``.
 
     Learners are initialised on the CPU from a generator seeded by ``seed`` (so a seed means the
     same learners on every device), trained together, and each runs ``n_episodes`` episodes with
-    sampled actions. Learners are processed in chunks of at most ``max_envs`` episodes at a time.
+    sampled actions. Learners are processed in chunks of at most ``max_envs`` episodes at a time; the
+    first chunk continues the cell's generators and chunk ``c`` draws from seeds derived from ``(seed,
+    c)`` (:func:`chunk_seeds`), so the chunks can run anywhere, in any order, and a cell's scores depend
+    only on its settings. ``executor`` runs the chunks (``local``, ``ray`` or an
+    :class:`~distillhub.executors.Executor`; default: here, in order). Each chunk runs on one torch thread.
     ``env`` names the environment to score in; it must be the dataset's own (see :func:`scoring_task`).
     ``precision`` is the dtype the trained learners play in: ``float32``, or ``bfloat16`` for Atari
     (training stays float32; see ``CNNBatch.cast`` for how little the action probabilities move).
@@ -174,6 +194,87 @@ def evaluate(
     refused above the limit (:mod:`distillhub.limits`); learners left with NaN or Inf parameters or
     outputs get no score (NaN), are left out of the statistics, and the note counts them.
     """
+    plan = plan_cell(dataset, distribution, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device,
+                     max_envs=max_envs, max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, env=env,
+                     precision=precision, pipeline=pipeline)
+    start = time.perf_counter()
+    if executor is None:
+        parts = [run_chunk(plan, i, on_step=on_step) for i in range(plan.n_chunks)]
+    else:
+        from distillhub.executors import get_executor
+
+        parts = get_executor(executor).run(plan.jobs(), desc=f"{dataset.name} / {plan.dist_name}", unit="chunk")
+    return plan.finish(parts, time.perf_counter() - start)
+
+
+def chunk_seeds(seed: int, index: int) -> tuple[int, int]:
+    """Seeds of learner initialisation and of episodes for chunk ``index`` >= 1 of a cell seeded ``seed``
+    (chunk 0 continues the cell's own generators, so a cell of one chunk is what it always was)."""
+    a, b = np.random.SeedSequence([seed, index]).generate_state(2, dtype=np.uint64)
+    return int(a) & (2**63 - 1), int(b) & (2**63 - 1)
+
+
+@dataclass
+class CellPlan:
+    """One cell, checked and with its learners drawn, cut into chunks that run independently
+    (:func:`run_chunk`), anywhere: each chunk's generators come from the plan alone."""
+
+    dataset: Dataset
+    task: Task
+    """The task the learners play (the dataset's own, or its Atari game on another pipeline)."""
+    dist_name: str
+    dist_note: str
+    specs: list
+    n_episodes: int
+    seed: int
+    device: torch.device
+    precision: str
+    max_steps: int | None
+    chunk: int
+    """Learners per chunk (continuous control: every learner, one shared observation normaliser)."""
+    init_state: torch.Tensor
+    """The initialisation generator's state once the specs are drawn: chunk 0 continues from it."""
+    obs_norm: Any = "auto"
+    warmup_steps: int = 1000
+
+    @property
+    def n_learners(self) -> int:
+        return len(self.specs)
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_learners // self.chunk)
+
+    def jobs(self) -> list[Job]:
+        """One :class:`~distillhub.executors.Job` per chunk, for an executor."""
+        return [Job(run_chunk, (self, i), label=f"{self.dataset.name} / {self.dist_name} chunk {i + 1}/{self.n_chunks}",
+                    report="report", num_gpus=1.0 if self.device.type == "cuda" else 0.0)
+                for i in range(self.n_chunks)]
+
+    def finish(self, parts: list[ChunkResult], seconds: float | None = None) -> CellResult:
+        """The cell's result from its chunks' results, in chunk order; ``seconds`` defaults to the chunks' own."""
+        if seconds is None:
+            seconds = sum(p.seconds for p in parts)
+        scores = torch.cat([p[0] for p in parts]).double().numpy()
+        n_bad = sum(p[1] for p in parts)
+        continuous = self.task.action_space == "continuous"  # its note is the statistics' method
+        notes = [self.dist_note * (not continuous), *(p[2] for p in parts[:1]), nonfinite_note(scores, n_bad)]
+        if self.precision != "float32":
+            notes.insert(1, f"learners play in {self.precision} (trained in float32)")
+        if self.task is not self.dataset.task and self.task.env_kwargs.get("pipeline"):
+            notes.append(f"played on the {self.task.env_kwargs['pipeline']} pipeline; the dataset was made with "
+                         f"{self.dataset.task.env_kwargs.get('pipeline', 'ale-vector')}")
+        if self.n_chunks > 1:
+            notes.append(f"{self.n_chunks} chunks of {self.chunk} learners")
+        return CellResult(self.dataset.name, self.dist_name, self.n_learners, self.n_episodes, self.seed, scores,
+                          seconds, str(self.device), [str(s) for s in self.specs], "; ".join(n for n in notes if n))
+
+
+def plan_cell(dataset: Dataset, distribution: str | Distribution = "lambda", *, n_learners: int = 100,
+              n_episodes: int = 100, seed: int = 0, device: str | torch.device | None = "cpu", max_envs: int = 20_000,
+              max_steps: int | None = None, obs_norm: str | ObsNorm = "auto", warmup_steps: int = 1000,
+              env: str | Task | None = None, precision: str = "float32", pipeline: str | None = None) -> CellPlan:
+    """Every check of :func:`evaluate`, then the cell's learners drawn and its chunks laid out."""
     n_learners, n_episodes, seed, max_steps = check_cell_args(n_learners, n_episodes, seed, max_steps)
     max_envs = check_count(max_envs, "max_envs")
     scoring_task(dataset, env)
@@ -182,49 +283,72 @@ def evaluate(
     task = play_task(dataset, pipeline)
     dist = get_distribution(distribution) if isinstance(distribution, str) else distribution
     dev = _device(device)
-    init_seed, episode_seed = cell_seeds(seed)
+    init_seed, _ = cell_seeds(seed)
     g_init = torch.Generator().manual_seed(init_seed)
-    g_ep = torch.Generator(device=dev).manual_seed(episode_seed)
     what, size = cell_what(dataset, dist, n_learners, n_episodes), cell_size(dataset, task, n_learners, n_episodes, max_envs)
-    per_chunk = size["chunk"]
     check_cell(task, what, **size)  # the counts alone, before sampling a spec per learner
-    if task.action_space == "continuous":
-        return _evaluate_gaussian(dataset, dist, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=dev,
-                                  max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, on_step=on_step,
-                                  size=size, what=what)
-    start = time.perf_counter()
     specs = dist.sample(n_learners, g_init)
     check_cell(task, what, specs=specs, **size)  # the learners' own sizes (h = 10^9 is refused here)
     if task.impl.learner_arch == "mlp" and any(s.family == "nature_cnn" for s in specs):
         raise DistillhubError(f"`{dist.name}` samples nature_cnn learners (alpha_a, the Atari CNN); `{dataset.name}` is a "
                               f"{task.family} dataset, whose learners are MLPs: use an mlp(...) spec")
-    chunk_scores: list[torch.Tensor] = []
-    n_bad = 0
-    for lo in range(0, n_learners, per_chunk):
-        chunk = specs[lo : lo + per_chunk]
-        batch = task.impl.learner_batch(dataset, chunk, g_init, dev)
-        trained = dataset.train(batch)
-        ok = finite_learners(trained)  # stack order, as the scores
-        n_bad += int((~ok).sum())
-        if dtype != torch.float32:
-            trained = trained.cast(dtype)
-        with torch.no_grad():
-            s = score_policies(trained.forward, task, len(chunk), n_episodes, generator=g_ep, device=dev, on_step=on_step,
-                               max_steps=max_steps)
-        s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
-        chunk_scores.append(trained.unsort(s).cpu())
-    seconds = time.perf_counter() - start
-    scores = torch.cat(chunk_scores).double().numpy()
-    notes = [dist.note, f"learners play in {precision} (trained in float32)" * (dtype != torch.float32),
-             nonfinite_note(scores, n_bad)]
-    if task is not dataset.task:
-        notes.append(f"played on the {task.env_kwargs['pipeline']} pipeline; the dataset was made with "
-                     f"{dataset.task.env_kwargs.get('pipeline', 'ale-vector')}")
-    note = "; ".join(n for n in notes if n)
-    return CellResult(
-        dataset.name, dist.name, n_learners, n_episodes, seed,
-        scores, seconds, str(dev), [str(s) for s in specs], note,
-    )
+    return CellPlan(dataset, task, dist.name, dist.note, specs, n_episodes, seed, dev, precision if dtype != torch.float32
+                    else "float32", max_steps, size["chunk"], g_init.get_state(), obs_norm, warmup_steps)
+
+
+class ChunkResult(NamedTuple):
+    """What :func:`run_chunk` returns for one chunk of a cell."""
+
+    scores: torch.Tensor
+    """Every learner's mean return, in spec order; NaN for a learner without a finite score."""
+    n_bad: int
+    """Learners without a finite score."""
+    note: str
+    """The observation statistics' method on MuJoCo; empty elsewhere."""
+    seconds: float
+
+
+def run_chunk(plan: CellPlan, index: int, *, on_step: Callable[[int, int], None] | None = None,
+              report: Callable[[str], None] | None = None) -> ChunkResult:
+    """Chunk ``index`` of ``plan``: its learners initialised, trained one step and scored, on one torch
+    thread (whatever runs it: the results do not depend on the machine's load or core count)."""
+    if on_step is None and report is not None:
+        def on_step(t: int, running: int) -> None:
+            if t % 25 == 0:
+                report(f"step {t}, {running} episodes running")
+    lo = index * plan.chunk
+    specs = plan.specs[lo : lo + plan.chunk]
+    g_init = torch.Generator()
+    if index == 0:
+        g_init.set_state(plan.init_state)
+        episode_seed = cell_seeds(plan.seed)[1]
+    else:
+        init_seed, episode_seed = chunk_seeds(plan.seed, index)
+        g_init.manual_seed(init_seed)
+    g_ep = torch.Generator(device=plan.device).manual_seed(episode_seed)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    try:
+        play = _gaussian_chunk if plan.task.action_space == "continuous" else _discrete_chunk
+        scores, n_bad, note = play(plan, specs, g_init, g_ep, on_step)
+        return ChunkResult(scores, n_bad, note, time.perf_counter() - start)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _discrete_chunk(plan: CellPlan, specs: list, g_init: torch.Generator, g_ep: torch.Generator,
+                    on_step) -> tuple[torch.Tensor, int, str]:
+    batch = plan.task.impl.learner_batch(plan.dataset, specs, g_init, plan.device)
+    trained = plan.dataset.train(batch)
+    ok = finite_learners(trained)  # stack order, as the scores
+    if plan.precision != "float32":
+        trained = trained.cast(PRECISIONS[plan.precision])
+    with torch.no_grad():
+        s = score_policies(trained.forward, plan.task, len(specs), plan.n_episodes, generator=g_ep, device=plan.device,
+                           on_step=on_step, max_steps=plan.max_steps)
+    s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
+    return trained.unsort(s).cpu(), int((~ok).sum()), ""
 
 
 def play_task(dataset: Dataset, pipeline: str | None = None) -> Task:
@@ -265,24 +389,19 @@ def play_dtype(precision: str, dataset: Dataset) -> torch.dtype:
 PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
-def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int, n_episodes: int, seed: int, device,
-                       max_steps: int | None, obs_norm: str | ObsNorm, warmup_steps: int, on_step=None,
-                       size: dict | None = None, what: str = "this cell") -> CellResult:
+def _gaussian_chunk(plan: CellPlan, specs: list, g_init: torch.Generator, g_ep: torch.Generator,
+                    on_step) -> tuple[torch.Tensor, int, str]:
     """Continuous control: Gaussian learners (MLP mean + state-independent log-std), actions sampled
     from Normal(mean, exp(log_std)) and clipped to the action bounds. Where the family normalises
-    observations (MuJoCo), the statistics come from ``obs_norm`` (see :mod:`distillhub.evaluate.obsnorm`), computed after the learners are trained
-    (the warm-up and fixed-point estimates play them) and frozen while they are scored."""
+    observations (MuJoCo), the statistics come from ``obs_norm`` (see :mod:`distillhub.evaluate.obsnorm`),
+    computed after the learners are trained (the warm-up and fixed-point estimates play them) and frozen
+    while they are scored."""
     from distillhub.evaluate.obsnorm import LearnerPlay, get_obs_norm
 
-    task = dataset.task
-    method = get_obs_norm(obs_norm, dataset, warmup_steps=warmup_steps) if task.impl.normalises_observations else None
-    init_seed, episode_seed = cell_seeds(seed)
-    g_init = torch.Generator().manual_seed(init_seed)
-    g_ep = torch.Generator(device=device).manual_seed(episode_seed)
-    start = time.perf_counter()
-    specs = dist.sample(n_learners, g_init)
-    if size is not None:
-        check_cell(task, what, specs=specs, **size)
+    dataset, task, device = plan.dataset, plan.task, plan.device
+    method = (get_obs_norm(plan.obs_norm, dataset, warmup_steps=plan.warmup_steps)
+              if task.impl.normalises_observations else None)
+    n = len(specs)
     batch = dataset.train(LearnerBatch.init(specs, task.obs_dim, task.n_actions, g_init, device=device))
     y_ls = dataset.extras.get("y_logstd", torch.zeros(1, task.n_actions)).to(device)
     lr = dataset.inner_lr.to(device)
@@ -294,16 +413,13 @@ def _evaluate_gaussian(dataset: Dataset, dist: Distribution, *, n_learners: int,
         return mean + std * torch.randn(mean.shape, generator=g, device=mean.device)
 
     with torch.no_grad():
-        play = LearnerPlay(task, batch.forward, gaussian, n_learners, seed, device, g_ep)
+        play = LearnerPlay(task, batch.forward, gaussian, n, plan.seed, device, g_ep)
         norm, note = method.norm(dataset, play) if method is not None else (None, "")
-        s = score_policies(batch.forward, task, n_learners, n_episodes, generator=g_ep, device=device,
-                           max_steps=max_steps, sample=gaussian, norm=norm, on_step=on_step)
+        s = score_policies(batch.forward, task, n, plan.n_episodes, generator=g_ep, device=device,
+                           max_steps=plan.max_steps, sample=gaussian, norm=norm, on_step=on_step)
     ok = finite_learners(batch) & bool(torch.isfinite(std).all())  # one shared std: all or none
     s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
-    scores = batch.unsort(s).cpu().double().numpy()
-    note = "; ".join(n for n in (note, nonfinite_note(scores, int((~ok).sum()))) if n)
-    return CellResult(dataset.name, dist.name, n_learners, n_episodes, seed, scores,
-                      time.perf_counter() - start, str(device), [str(x) for x in specs], note)
+    return batch.unsort(s).cpu(), int((~ok).sum()), note
 
 
 def evaluate_random(

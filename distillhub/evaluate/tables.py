@@ -10,14 +10,14 @@ from typing import Any
 
 import pandas as pd
 import yaml
-from tqdm.auto import tqdm
 
 from distillhub.dataset import Dataset
 from distillhub.envs.tasks import parse_task
 from distillhub.errors import DistillhubError, InvalidSpecError, UnknownNameError
-from distillhub.evaluate.core import RANDOM_AGENT, evaluate, evaluate_random, play_task
+from distillhub.evaluate.core import RANDOM_AGENT, CellPlan, CellResult, evaluate_random, plan_cell, play_task
 from distillhub.evaluate.guards import preflight, preflight_random
 from distillhub.evaluate.options import EvalOptions
+from distillhub.executors.base import Executor, Job
 from distillhub.learners.distributions import Distribution, get_distribution, grid_distributions, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
 
@@ -26,22 +26,20 @@ __all__ = ["FORMATS", "Experiment", "evaluate_arch_grid", "evaluate_table", "loa
 FORMATS = ("table", "md", "csv", "latex", "json")
 
 
-def _bar(total: int, desc: str, progress: bool):
-    return tqdm(total=total, desc=desc, unit="cell", disable=not progress, dynamic_ncols=True, leave=False)
-
-
 def evaluate_table(
     datasets: Sequence[Dataset],
     distributions: Sequence[str | Distribution],
     options: EvalOptions | None = None,
     *,
     progress: bool = False,
+    executor: str | Executor | None = None,
     **settings: Any,
 ) -> pd.DataFrame:
     """One row per (dataset, distribution) cell, plus one random-agent row per dataset if
     ``random_agent``. ``distributions`` is a sequence of names, specs or :class:`Distribution` objects; a
     bare string is one. The cells are evaluated with ``options``, and ``settings`` (``n_learners=20``)
-    replace its fields by name (:class:`~distillhub.evaluate.options.EvalOptions`)."""
+    replace its fields by name (:class:`~distillhub.evaluate.options.EvalOptions`). ``executor`` runs the
+    cells' chunks (``local``, the default, or ``ray``: every chunk of every cell at once; the same table)."""
     opts = EvalOptions.of(options, **settings)
     if isinstance(distributions, (str, Distribution)):
         distributions = [distributions]
@@ -54,15 +52,12 @@ def evaluate_table(
             _preflight(ds, dist, opts)
         if opts.random_agent:
             _preflight_random(ds, opts)
-    rows = []
-    bar = _bar(len(datasets) * (len(dists) + opts.random_agent), "evaluating", progress)
+    cells: list[CellPlan | Job] = []
     for ds in datasets:
-        for dist in dists:
-            rows.append(_cell(ds, dist, opts, bar, f"{ds.name} / {dist.name}", progress).row())
+        cells += [plan_cell(ds, dist, **opts.cell_kwargs()) for dist in dists]
         if opts.random_agent:
-            rows.append(_random_cell(ds, opts, bar).row())
-    bar.close()
-    return pd.DataFrame(rows)
+            cells.append(_random_job(ds, opts))
+    return pd.DataFrame([r.row() for r in run_cells(cells, executor, progress=progress, desc="evaluating")])
 
 
 def evaluate_arch_grid(
@@ -73,11 +68,12 @@ def evaluate_arch_grid(
     base: LearnerSpec | None = None,
     paper_rows: bool = False,
     progress: bool = False,
+    executor: str | Executor | None = None,
     **settings: Any,
 ) -> pd.DataFrame:
     """One row per (L, h) cell of ``grid`` (``L=0..5,h=32..256``), with ``L`` and ``h`` columns, plus the
-    random agent's row (``L`` and ``h`` empty) if ``random_agent``; ``options`` and ``settings`` as in
-    :func:`evaluate_table`."""
+    random agent's row (``L`` and ``h`` empty) if ``random_agent``; ``options``, ``settings`` and
+    ``executor`` as in :func:`evaluate_table`."""
     opts = EvalOptions.of(options, **settings)
     grid = parse_arch_grid(grid) if isinstance(grid, str) else grid
     cells = grid_distributions(grid, base or LearnerSpec(), paper_rows=paper_rows)
@@ -86,15 +82,32 @@ def evaluate_arch_grid(
         _preflight(dataset, dist, opts)
     if opts.random_agent:
         _preflight_random(dataset, opts)
-    rows = []
-    bar = _bar(len(cells) + opts.random_agent, f"grid {dataset.name}", progress)
-    for L, h, dist in cells:
-        rows.append({"L": L, "h": h, **_cell(dataset, dist, opts, bar, f"L={L} h={h}", progress).row()})
+    work: list[CellPlan | Job] = [plan_cell(dataset, dist, **opts.cell_kwargs()) for _, _, dist in cells]
     if opts.random_agent:
-        rows.append({"L": None, "h": None, **_random_cell(dataset, opts, bar).row()})
-    bar.close()
+        work.append(_random_job(dataset, opts))
+    results = run_cells(work, executor, progress=progress, desc=f"grid {dataset.name}")
+    rows = [{"L": L, "h": h, **r.row()} for (L, h, _), r in zip(cells, results, strict=False)]
+    if opts.random_agent:
+        rows.append({"L": None, "h": None, **results[-1].row()})
     df = pd.DataFrame(rows)
     return df.astype({"L": "Int64", "h": "Int64"}) if opts.random_agent else df
+
+
+def run_cells(cells: Sequence[CellPlan | Job], executor: str | Executor | None = None, *, progress: bool = False,
+              desc: str = "evaluating") -> list[CellResult]:
+    """Every cell's result, in order: a :class:`~distillhub.evaluate.core.CellPlan`'s chunks, or a job that
+    returns a whole :class:`~distillhub.evaluate.core.CellResult` (the random agent), all handed to the
+    executor as one list, so that Ray runs chunks of different cells at once."""
+    from distillhub.executors import get_executor
+
+    jobs: list[Job] = []
+    spans = []
+    for cell in cells:
+        part = cell.jobs() if isinstance(cell, CellPlan) else [cell]
+        spans.append((len(jobs), len(jobs) + len(part)))
+        jobs += part
+    out = get_executor(executor).run(jobs, desc=desc, unit="chunk", progress=progress)
+    return [cell.finish(out[a:b]) if isinstance(cell, CellPlan) else out[a] for cell, (a, b) in zip(cells, spans, strict=True)]
 
 
 def _preflight(dataset: Dataset, dist: Distribution, opts: EvalOptions) -> None:
@@ -107,25 +120,10 @@ def _preflight_random(dataset: Dataset, opts: EvalOptions) -> None:
                      seed=opts.seed)
 
 
-def _cell(dataset: Dataset, dist: Distribution, opts: EvalOptions, bar, label: str, progress: bool):
-    """One cell through :func:`~distillhub.evaluate.core.evaluate`, its steps shown on ``bar``."""
-    bar.set_postfix_str(label)
-
-    def on_step(t: int, running: int) -> None:
-        if t % 25 == 0:
-            bar.set_postfix_str(f"{label}: step {t}, {running} episodes running", refresh=False)
-
-    result = evaluate(dataset, dist, **opts.cell_kwargs(), on_step=on_step if progress else None)
-    bar.update(1)
-    return result
-
-
-def _random_cell(dataset: Dataset, opts: EvalOptions, bar):
-    """The uniform random agent on the task ``dataset``'s learners play, as a row of its table."""
-    bar.set_postfix_str(f"{dataset.name} / {RANDOM_AGENT}")
-    result = evaluate_random(play_task(dataset, opts.pipeline), **opts.random_kwargs(), dataset_name=dataset.name)
-    bar.update(1)
-    return result
+def _random_job(dataset: Dataset, opts: EvalOptions) -> Job:
+    """The uniform random agent on the task ``dataset``'s learners play, as a job giving its table row's cell."""
+    return Job(evaluate_random, (play_task(dataset, opts.pipeline),), {**opts.random_kwargs(), "dataset_name": dataset.name},
+               label=f"{dataset.name} / {RANDOM_AGENT}")
 
 
 def grid_pivot(long: pd.DataFrame) -> pd.DataFrame:
@@ -303,8 +301,10 @@ def _dataset_ref(exp: Experiment, entry: dict[str, str]) -> Dataset:
 
 
 def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes: int | None = None,
-                   seed: int | None = None, device: str | None = "cpu", progress: bool = False) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Run a definition; return (long rows, the paper-shaped wide table)."""
+                   seed: int | None = None, device: str | None = "cpu", progress: bool = False,
+                   executor: str | Executor | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Run a definition; return (long rows, the paper-shaped wide table). ``executor`` runs the cells
+    (see :func:`evaluate_table`) and a fidelity study's ground truth."""
     opts = EvalOptions(n_learners=n_learners or exp.n_learners, n_episodes=n_episodes or exp.n_episodes,
                        seed=exp.seed if seed is None else seed, device=device, obs_norm=exp.obs_norm,
                        random_agent=exp.random_agent)
@@ -315,27 +315,23 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
         if repeated:  # two sources whose cards carry one name would be one row
             raise InvalidSpecError(f"{exp.path}: datasets {', '.join(f'`{n}`' for n in repeated)} appear twice in "
                                    "the table: give each entry its own `label`")
-        long = evaluate_table(datasets, exp.distributions, opts, progress=progress)
+        long = evaluate_table(datasets, exp.distributions, opts, progress=progress, executor=executor)
         wide = pivot(long, index="dataset", columns="distribution", order=[d.name for d in datasets])
     elif exp.kind == "arch-grid":
         ds = _dataset_ref(exp, exp.datasets[0])
         base = LearnerSpec.parse(exp.learner) if exp.learner else LearnerSpec()
-        long = evaluate_arch_grid(ds, exp.grid, opts, base=base, paper_rows=exp.paper_rows, progress=progress)
+        long = evaluate_arch_grid(ds, exp.grid, opts, base=base, paper_rows=exp.paper_rows, progress=progress,
+                                  executor=executor)
         wide = grid_pivot(long)
     elif exp.kind == "comparison":
-        long, wide = _comparison(exp, opts, progress)
+        long, wide = _comparison(exp, opts, progress, executor)
     elif exp.kind == "cost":
         long, wide = _cost(exp)
     elif exp.kind == "fidelity":
-        long, wide = _fidelity(exp, n_learners, n_episodes, seed, progress)
+        long, wide = _fidelity(exp, n_learners, n_episodes, seed, progress, executor)
     else:
-        rows = []
-        bar = _bar(len(exp.tasks), "random agent", progress)
-        for t in exp.tasks:
-            rows.append(evaluate_random(parse_task(t), **opts.random_kwargs()).row())
-            bar.update(1)
-        bar.close()
-        long = pd.DataFrame(rows)
+        jobs = [Job(evaluate_random, (parse_task(t),), opts.random_kwargs(), label=t) for t in exp.tasks]
+        long = pd.DataFrame([r.row() for r in run_cells(jobs, executor, progress=progress, desc="random agent")])
         wide = pivot(long, index="dataset", columns="distribution", order=exp.tasks)
     return long, wide
 
@@ -388,24 +384,26 @@ def convergence_epoch(evals: list[list[float]], fraction: float = 0.9) -> int | 
     return int(next(e for e, v in evals if v >= target))
 
 
-def _comparison(exp: Experiment, opts: EvalOptions, progress: bool):
+def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: str | Executor | None = None):
     """Rows x columns where each cell is ``random: TASK``, ``dataset: REF`` (evaluated now, with
     ``distribution``, ``obs_norm``, ``max_steps``, ``precision`` and ``pipeline``), ``run: FOLDER``
     (the final result in its run.json), or ``paper: {mean, std, n_learners, n_episodes}`` (a published
     number, quoted)."""
-    long_rows, conv = [], {}
+    long_rows: list[dict[str, Any] | None] = []
+    conv: dict[tuple[str, str], int | None] = {}
     cells = [(r["label"], c, r["cells"][c]) for r in exp.rows for c in exp.columns if c in r.get("cells", {})]
-    bar = _bar(len(cells), "cells", progress)
+    work: list[CellPlan | Job] = []
+    evaluated: list[int] = []  # long_rows' indices of the cells that are evaluated now
     for label, col, cell in cells:
-        bar.set_postfix_str(f"{label} / {col}")
+        row: dict[str, Any] | None = None
         if "random" in cell:
-            row = evaluate_random(parse_task(cell["random"]), **opts.replace(max_steps=cell.get("max_steps")).random_kwargs(),
-                                  dataset_name=label).row()
+            kwargs = {**opts.replace(max_steps=cell.get("max_steps")).random_kwargs(), "dataset_name": label}
+            work.append(Job(evaluate_random, (parse_task(cell["random"]),), kwargs, label=f"{label} / {col}"))
         elif "dataset" in cell:
             ds = _dataset_ref(exp, {"source": cell["dataset"]})
             cell_opts = opts.replace(obs_norm=cell.get("obs_norm", exp.obs_norm), max_steps=cell.get("max_steps"),
                                      precision=cell.get("precision", "float32"), pipeline=cell.get("pipeline"))
-            row = evaluate(ds, cell.get("distribution", "lambda"), **cell_opts.cell_kwargs()).row()
+            work.append(plan_cell(ds, cell.get("distribution", "lambda"), **cell_opts.cell_kwargs()))
         elif "paper" in cell:
             quoted = cell["paper"]
             row = {"mean": quoted["mean"], "std": quoted.get("std"), "n_learners": quoted.get("n_learners"),
@@ -417,9 +415,12 @@ def _comparison(exp: Experiment, opts: EvalOptions, progress: bool):
             conv[(label, col)] = convergence_epoch(summary.get("periodic_evaluations") or [])
         else:
             raise DistillhubError(f"{exp.path}: cell {label} / {col} needs one of random, dataset, run, paper")
-        long_rows.append({**row, "dataset": label, "distribution": col})
-        bar.update(1)
-    bar.close()
+        if row is None:
+            evaluated.append(len(long_rows))
+        long_rows.append(None if row is None else {**row, "dataset": label, "distribution": col})
+    for i, result in zip(evaluated, run_cells(work, executor, progress=progress, desc="cells"), strict=True):
+        label, col, _ = cells[i]
+        long_rows[i] = {**result.row(), "dataset": label, "distribution": col}
     long = pd.DataFrame(long_rows)
     wide = pivot(long, index="dataset", columns="distribution", order=[r["label"] for r in exp.rows])
     wide = wide[[c for c in exp.columns if c in wide.columns]].fillna("—")
@@ -465,7 +466,8 @@ def within_paper(exp: Experiment, long: pd.DataFrame, check: dict[str, Any]) -> 
     return label, verdicts
 
 
-def _fidelity(exp: Experiment, n_learners: int | None, n_episodes: int | None, seed: int | None, progress: bool):
+def _fidelity(exp: Experiment, n_learners: int | None, n_episodes: int | None, seed: int | None, progress: bool,
+              executor: str | Executor | None = None):
     """A fidelity study (:func:`distillhub.fidelity.study.run_fidelity`) of the definition's one dataset
     with its ``fidelity:`` settings (``--agents``/``--episodes``/``--seed`` override the one-step cells').
     The long rows are the metrics; ``long.attrs["archs"]`` holds every architecture's scores."""
@@ -478,7 +480,8 @@ def _fidelity(exp: Experiment, n_learners: int | None, n_episodes: int | None, s
     settings, ppo = settings_from_mapping(exp.fidelity, where=str(exp.path))
     given = (("learners", n_learners), ("episodes", n_episodes), ("seed", seed))
     overrides: dict[str, Any] = {k: v for k, v in given if v is not None}
-    result = run_fidelity(_dataset_ref(exp, exp.datasets[0]), replace(settings, **overrides), ppo=ppo, progress=progress)
+    result = run_fidelity(_dataset_ref(exp, exp.datasets[0]), replace(settings, **overrides), ppo=ppo, progress=progress,
+                          executor=executor)
     long = result.metrics.copy()
     long.attrs["archs"] = result.archs
     exp.notes = [result.summary(), *exp.notes, *result.notes()]

@@ -9,8 +9,9 @@ spaces, sizes or datasets share their entries.
 
 The missing policies are packed into chunks of about ``chunk`` policies (the seeds of an architecture
 stay together: they are one stack), balanced by their cost (multiply-adds per step), and each chunk is one
-batched run. With ``jobs > 1`` the chunks run in that many worker processes, each on one torch thread;
-a chunk's results are cached as soon as it ends, so an interrupted study resumes where it stopped.
+batched run, a job of an executor (:mod:`distillhub.executors`): with ``jobs > 1`` the local one runs the
+chunks in that many worker processes, each on one torch thread; ``executor="ray"`` runs them as Ray tasks.
+A chunk's results are cached as soon as it ends, so an interrupted study resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -20,17 +21,16 @@ import json
 import math
 import os
 import tempfile
-import time
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from tqdm.auto import tqdm
 
 from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import InvalidSettingsError
+from distillhub.executors.base import Executor
 from distillhub.fidelity.ppo import PPOConfig, check_trainable, shape_key, train_policies
 from distillhub.learners.spec import LearnerSpec
 
@@ -104,9 +104,10 @@ def _chunks(task: Task, members: list[tuple[LearnerSpec, int]], chunk: int) -> l
 
 
 def _train_chunk(task_dict: dict, members: list[tuple[str, int]], env_steps: int, config: dict, episodes: int,
-                 on_epoch=None) -> list[dict]:
-    """A worker process's job: one chunk, trained and scored (plain data in and out)."""
+                 report=None) -> list[dict]:
+    """An executor's job: one chunk, trained and scored (plain data in and out)."""
     task = task_from_dict(task_dict)
+    on_epoch = None if report is None else (lambda e, total: report(f"rollout {e}/{total}"))
     cfg = PPOConfig(**config)
     results = train_policies(task, [(LearnerSpec.parse(s), seed) for s, seed in members], env_steps=env_steps,
                              config=cfg, episodes=episodes, on_epoch=on_epoch)
@@ -126,6 +127,7 @@ def ground_truth(
     chunk: int = 48,
     cache: bool = True,
     progress: bool = False,
+    executor: str | Executor | None = None,
 ) -> pd.DataFrame:
     """Each architecture of ``specs`` trained by PPO on ``task`` for ``env_steps`` environment steps
     with each seed of ``seeds`` (an int ``n`` means seeds ``0..n-1``), then scored over ``episodes``
@@ -154,8 +156,6 @@ def ground_truth(
     missing = [(s, seed) for s, seed in wanted if (str(s), seed) not in found]
     if missing:
         chunks = _chunks(task, missing, chunk)
-        bar = tqdm(total=len(missing), desc=f"PPO ground truth ({task.name})", unit="policy", disable=not progress,
-                   dynamic_ncols=True)
 
         def store(rows: list[dict]) -> None:
             for r in rows:
@@ -164,28 +164,15 @@ def ground_truth(
                 if cache:
                     _write(_path(task, key), entry)
                 found[(r["spec"], r["seed"])] = {**entry, "cached": False}
-            bar.update(len(rows))
 
-        args = [(task.to_dict(), [(str(s), seed) for s, seed in c], env_steps, config.to_dict(), episodes) for c in chunks]
-        start = time.perf_counter()
-        try:
-            if jobs == 1 or len(chunks) == 1:
-                for i, a in enumerate(args):
-                    def report(e: int, total: int, i: int = i, n: int = len(a[1])) -> None:
-                        bar.set_postfix_str(f"chunk {i + 1}/{len(args)} ({n} policies): rollout {e}/{total}")
+        from distillhub.executors import Job, get_executor
 
-                    store(_train_chunk(*a, on_epoch=report))
-            else:
-                import multiprocessing as mp
-                from concurrent.futures import ProcessPoolExecutor, as_completed
-
-                with ProcessPoolExecutor(max_workers=min(jobs, len(args)), mp_context=mp.get_context("spawn")) as pool:
-                    futures = [pool.submit(_train_chunk, *a) for a in args]
-                    for done, fut in enumerate(as_completed(futures), 1):
-                        store(fut.result())
-                        bar.set_postfix_str(f"{done}/{len(args)} chunks, {time.perf_counter() - start:.0f} s")
-        finally:
-            bar.close()
+        runner = get_executor(executor if executor is not None else "local", workers=jobs if executor is None else None)
+        work = [Job(_train_chunk, (task.to_dict(), [(str(s), seed) for s, seed in c], env_steps, config.to_dict(), episodes),
+                    label=f"chunk {i + 1}/{len(chunks)} ({len(c)} policies)", report="report")
+                for i, c in enumerate(chunks)]
+        runner.run(work, desc=f"PPO ground truth ({task.name})", unit="chunk", progress=progress,
+                   on_done=lambda i, rows: store(rows))  # each chunk cached as it lands: an interruption keeps it
     rows = []
     for spec, seed in wanted:
         e = found[(str(spec), seed)]

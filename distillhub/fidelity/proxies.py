@@ -17,11 +17,11 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from distillhub.dataset import Dataset
 from distillhub.envs.tasks import Task
-from distillhub.evaluate.core import evaluate
+from distillhub.evaluate.core import plan_cell
+from distillhub.executors.base import Executor
 from distillhub.learners.distributions import get_distribution
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward
@@ -30,14 +30,16 @@ __all__ = ["one_step_scores", "random_dataset", "synflow"]
 
 
 def one_step_scores(dataset: Dataset, specs: Sequence[LearnerSpec], *, n_learners: int = 20, n_episodes: int = 10,
-                    seed: int = 0, progress: bool = False, desc: str = "one-step scores") -> list[float]:
+                    seed: int = 0, progress: bool = False, desc: str = "one-step scores",
+                    executor: str | Executor | None = None) -> list[float]:
     """The mean score of ``n_learners`` learners of each architecture, trained one step on ``dataset``,
-    over ``n_episodes`` episodes each: one evaluator cell per architecture, with ``seed``."""
-    out = []
-    for spec in tqdm(specs, desc=desc, unit="arch", disable=not progress, dynamic_ncols=True, leave=False):
-        cell = evaluate(dataset, get_distribution(str(spec)), n_learners=n_learners, n_episodes=n_episodes, seed=seed)
-        out.append(float(cell.scores.mean()))
-    return out
+    over ``n_episodes`` episodes each: one evaluator cell per architecture, with ``seed``, run by
+    ``executor`` (default: here)."""
+    from distillhub.evaluate.tables import run_cells
+
+    plans = [plan_cell(dataset, get_distribution(str(spec)), n_learners=n_learners, n_episodes=n_episodes, seed=seed)
+             for spec in specs]
+    return [float(cell.scores.mean()) for cell in run_cells(plans, executor, progress=progress, desc=desc)]
 
 
 def random_dataset(dataset: Dataset, *, seed: int = 0) -> Dataset:

@@ -25,6 +25,7 @@ import pandas as pd
 
 from distillhub.dataset import Dataset
 from distillhub.errors import InvalidSettingsError, InvalidSpecError
+from distillhub.executors import Executor, get_executor
 from distillhub.fidelity.groundtruth import GT_PROTOCOL, ground_truth
 from distillhub.fidelity.metrics import METRICS, bootstrap_metrics, noise_ceiling, rank_metrics
 from distillhub.fidelity.ppo import PPOConfig, check_trainable
@@ -186,12 +187,17 @@ def _dataset(ref: Dataset | str | os.PathLike) -> Dataset:
 
 
 def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySettings | None = None, *,
-                 ppo: PPOConfig | None = None, progress: bool = False, **overrides: Any) -> FidelityResult:
+                 ppo: PPOConfig | None = None, progress: bool = False, executor: str | Executor | None = None,
+                 **overrides: Any) -> FidelityResult:
     """Run a fidelity study of ``dataset`` (a :class:`Dataset`, name or folder); ``overrides`` replace
     fields of ``settings`` (e.g. ``n_archs=20, seeds=2``). Everything is seeded: the same settings give the
-    same tables (the ground truth, cached or not, bit for bit)."""
+    same tables (the ground truth, cached or not, bit for bit). ``executor`` (``local``, ``ray``) runs the
+    ground truth's chunks and the one-step cells; by default the ground truth runs in ``settings.jobs``
+    local processes and the cells here."""
     settings = replace(settings or FidelitySettings(), **overrides)
     ppo = ppo or PPOConfig()
+    if executor is not None:
+        executor = get_executor(executor)  # one Ray connection for the ground truth and the cells
     space = load_space(settings.space)  # a bad space fails before any dataset is loaded
     ds = _dataset(dataset)
     task = ds.task
@@ -204,18 +210,19 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
 
     t0 = time.perf_counter()
     gt = ground_truth(task, specs, seeds=settings.seeds, env_steps=settings.ppo_steps, config=ppo,
-                      episodes=settings.gt_episodes, jobs=settings.jobs, chunk=settings.chunk, progress=progress)
+                      episodes=settings.gt_episodes, jobs=settings.jobs, chunk=settings.chunk, progress=progress,
+                      executor=executor)
     seconds["ground_truth"] = time.perf_counter() - t0
     per_seed = gt.pivot(index="spec", columns="seed", values="score").loc[[str(s) for s in specs]]
 
     t0 = time.perf_counter()
     one = one_step_scores(ds, specs, n_learners=settings.learners, n_episodes=settings.episodes, seed=settings.seed,
-                          progress=progress, desc=f"one-step scores ({ds.name})")
+                          progress=progress, desc=f"one-step scores ({ds.name})", executor=executor)
     seconds["one_step"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     rnd = one_step_scores(random_dataset(ds, seed=settings.seed), specs, n_learners=settings.learners,
                           n_episodes=settings.episodes, seed=settings.seed, progress=progress,
-                          desc="one-step scores (random dataset)")
+                          desc="one-step scores (random dataset)", executor=executor)
     seconds["random_data"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     syn = [synflow(s, task, seed=settings.seed) for s in specs]

@@ -1,0 +1,52 @@
+"""Where jobs run: :class:`LocalExecutor` (the default) or :class:`RayExecutor` (a Ray cluster).
+
+``eval``, ``table``, ``fidelity`` and multi-seed ``distill``/``rl`` build their work as :class:`Job`
+lists and hand them to an executor; results are the same on either for the same seed.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING
+
+from distillhub.errors import DistillhubError
+from distillhub.executors.base import Executor, Job, check_jobs
+from distillhub.executors.local import LocalExecutor
+
+if TYPE_CHECKING:
+    from distillhub.executors.rayexec import RayExecutor
+
+__all__ = ["EXECUTORS", "Executor", "Job", "LocalExecutor", "RayExecutor", "check_jobs", "get_executor"]
+
+EXECUTORS = ("local", "ray")
+
+
+def get_executor(executor: str | Executor | None = None, *, address: str | None = None,
+                 workers: int | None = None) -> Executor:
+    """An executor by name (``local``, ``ray``) or as given. ``workers``: the local executor's processes
+    (default 1: in this process), or the CPUs of a local Ray (default: all). ``address`` (or
+    ``RAY_ADDRESS``) connects Ray to a running cluster; naming one implies ``ray``."""
+    if executor is not None and not isinstance(executor, str):
+        if not isinstance(executor, Executor):
+            raise TypeError(f"executor must be `local`, `ray` or an Executor, got {type(executor).__name__}")
+        return executor
+    name = executor or ("ray" if address else "local")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise DistillhubError(f"--workers must be a positive integer, got {workers!r}")
+    if name == "local":
+        if address:
+            raise DistillhubError("--ray-address is for --executor ray: drop it, or add --executor ray")
+        return LocalExecutor(processes=workers or 1)
+    if name == "ray":
+        from distillhub.executors.rayexec import RayExecutor
+
+        return RayExecutor(address or os.environ.get("RAY_ADDRESS"), num_cpus=workers)
+    raise DistillhubError(f"--executor must be one of {', '.join(EXECUTORS)}, got `{name}`")
+
+
+def __getattr__(name: str):
+    if name == "RayExecutor":
+        from distillhub.executors.rayexec import RayExecutor
+
+        return RayExecutor
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

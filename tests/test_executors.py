@@ -1,0 +1,206 @@
+"""Executors: the local one (in process and in worker processes) and Ray (a real local Ray with 2 CPUs).
+
+A cell's chunks carry their own seeds, so every way of running them gives the same scores bit for bit:
+in order here, in worker processes, as Ray tasks on 1 or 2 workers, and after Ray retries a task whose
+worker was killed. Multi-seed distillation runs give the same datasets through Ray as run one by one.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from distillhub.api import load
+from distillhub.errors import DistillhubError
+from distillhub.evaluate.core import chunk_seeds, evaluate, plan_cell, run_chunk
+from distillhub.evaluate.tables import evaluate_table
+from distillhub.executors import Job, LocalExecutor, get_executor
+
+try:
+    from clitools import ROOT, run_cli
+except ImportError:  # pragma: no cover - run from the project root
+    from tests.clitools import ROOT, run_cli
+
+TINY_DISTILL = ["--dims", "1", "--n-steps", "16", "--n-envs", "4", "--minibatch", "32", "--eval-every", "2",
+                "--eval-learners", "2", "--eval-episodes", "1", "--final-learners", "4", "--final-episodes", "2",
+                "--meta-epochs", "4", "--no-progress"]
+
+
+def _square_plus(x: int, y: int = 0) -> int:
+    return x * x + y
+
+
+def _add(a: int, b: int) -> int:
+    return a + b
+
+
+@pytest.fixture(scope="module")
+def cartpole():
+    return load("cartpole-2d-k3")
+
+
+# ------------------------------------------------------------------------------------------ local
+def test_local_executor_keeps_job_order_and_passes_needed_results():
+    jobs = [Job(_square_plus, (3,)), Job(_square_plus, (2,), {"y": 1}), Job(_add, (10,), needs=(0,))]
+    seen = []
+    assert LocalExecutor().run(jobs, on_done=lambda i, r: seen.append((i, r))) == [9, 5, 19]
+    assert seen == [(0, 9), (1, 5), (2, 19)]
+    assert LocalExecutor(processes=2).run(jobs) == [9, 5, 19]
+
+
+def test_a_job_may_only_need_an_earlier_job():
+    with pytest.raises(ValueError, match="not earlier jobs"):
+        LocalExecutor().run([Job(_add, (1,), needs=(1,)), Job(_square_plus, (2,))])
+
+
+def test_get_executor_refuses_unknown_names_and_an_address_without_ray():
+    with pytest.raises(DistillhubError, match="--executor must be one of local, ray"):
+        get_executor("dask")
+    with pytest.raises(DistillhubError, match="--ray-address is for --executor ray"):
+        get_executor("local", address="auto")
+    with pytest.raises(DistillhubError, match="--workers must be a positive integer"):
+        get_executor("local", workers=0)
+
+
+def test_a_cell_of_one_chunk_is_the_cell_it_always_was(cartpole):
+    """Chunk 0 continues the cell's generators: a one-chunk cell draws exactly what evaluate drew before chunks
+    had seeds of their own (the committed tables are all one-chunk cells)."""
+    plan = plan_cell(cartpole, "lambda", n_learners=6, n_episodes=5, seed=4)
+    assert plan.n_chunks == 1
+    from distillhub.evaluate.core import cell_seeds, score_policies
+
+    init_seed, episode_seed = cell_seeds(4)
+    g_init = torch.Generator().manual_seed(init_seed)
+    specs = plan.dataset.task.impl.learner_batch  # the same calls, spelled out
+    from distillhub.learners.distributions import get_distribution
+
+    sampled = get_distribution("lambda").sample(6, g_init)
+    trained = cartpole.train(specs(cartpole, sampled, g_init, torch.device("cpu")))
+    with torch.no_grad():
+        expected = score_policies(trained.forward, cartpole.task, 6, 5, generator=torch.Generator().manual_seed(episode_seed))
+    np.testing.assert_array_equal(run_chunk(plan, 0).scores.numpy(), trained.unsort(expected).numpy())
+
+
+def test_chunks_are_independent_of_each_other_and_of_the_order_they_run_in(cartpole):
+    plan = plan_cell(cartpole, "random-h", n_learners=12, n_episodes=5, seed=2, max_envs=20)
+    assert plan.n_chunks == 3 and chunk_seeds(2, 1) != chunk_seeds(2, 2)
+    forward = [run_chunk(plan, i).scores for i in range(3)]
+    backward = [run_chunk(plan, i).scores for i in (2, 1, 0)][::-1]
+    for a, b in zip(forward, backward, strict=True):
+        assert torch.equal(a, b)
+    whole = evaluate(cartpole, "random-h", n_learners=12, n_episodes=5, seed=2, max_envs=20)
+    np.testing.assert_array_equal(whole.scores, torch.cat(forward).double().numpy())
+    assert "3 chunks of 4 learners" in whole.note
+    in_workers = evaluate(cartpole, "random-h", n_learners=12, n_episodes=5, seed=2, max_envs=20,
+                          executor=LocalExecutor(processes=2))
+    np.testing.assert_array_equal(in_workers.scores, whole.scores)
+
+
+def test_without_ray_one_line_says_how_to_install_it():
+    script = textwrap.dedent("""
+        import importlib.abc, sys
+        class Refuse(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] == "ray":
+                    raise ImportError("No module named 'ray'")
+        sys.meta_path.insert(0, Refuse())
+        from distillhub.cli import main
+        sys.exit(main(sys.argv[1:]))
+    """)
+    proc = subprocess.run([sys.executable, "-c", script, "eval", "cartpole-2d-k3", "--agents", "2", "--episodes", "2",
+                           "--executor", "ray", "--no-progress"], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                          check=False)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'pip install "distillhub[ray]"' in lines[0], proc.stderr
+
+
+# ------------------------------------------------------------------------------------------ ray
+@pytest.fixture(scope="module")
+def ray_cluster():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        yield get_executor("ray")
+    finally:
+        ray.shutdown()
+
+
+def test_a_table_1_cell_through_ray_equals_the_local_cell_bit_for_bit(cartpole, ray_cluster):
+    kwargs = {"n_learners": 100, "n_episodes": 100, "seed": 0, "max_envs": 2500}  # 4 chunks of 25 learners
+    local = evaluate(cartpole, "lambda", **kwargs)
+    remote = evaluate(cartpole, "lambda", **kwargs, executor=ray_cluster)
+    np.testing.assert_array_equal(remote.scores, local.scores)
+    assert remote.note == local.note == "4 chunks of 25 learners"
+
+
+def test_a_table_through_ray_equals_the_local_table(cartpole, ray_cluster):
+    acrobot = load("acrobot-k4")
+    kwargs = {"n_learners": 6, "n_episodes": 4, "seed": 1, "max_envs": 8, "random_agent": True}
+    local = evaluate_table([cartpole, acrobot], ["lambda", "xe"], **kwargs)
+    remote = evaluate_table([cartpole, acrobot], ["lambda", "xe"], **kwargs, executor=ray_cluster)
+    cols = ["dataset", "distribution", "n_learners", "n_episodes", "mean", "std", "iqm", "ci_low", "ci_high", "note"]
+    assert local[cols].equals(remote[cols])
+    assert len(local) == 6
+
+
+def _ray_workers_running(title: str) -> list[int]:
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                if (proc / "cmdline").read_bytes().split(b"\0")[0].decode().strip() == title:
+                    pids.append(int(proc.name))
+            except OSError:
+                continue
+    return pids
+
+
+def test_a_worker_killed_mid_task_is_retried_and_the_cell_is_the_same(ray_cluster):
+    ds = load("acrobot-k4")  # episodes of ~100 steps: each chunk runs for a second or more
+    kwargs = {"n_learners": 8, "n_episodes": 10, "seed": 5, "max_envs": 20}
+    local = evaluate(ds, "lambda", **kwargs)
+    out: dict = {}
+    worker = threading.Thread(target=lambda: out.setdefault("cell", evaluate(ds, "lambda", **kwargs, executor=ray_cluster)))
+    worker.start()
+    killed = None
+    deadline = time.monotonic() + 120
+    while killed is None and worker.is_alive() and time.monotonic() < deadline:
+        running = _ray_workers_running("ray::run_chunk")
+        if running:
+            os.kill(running[0], signal.SIGKILL)
+            killed = running[0]
+        time.sleep(0.02)
+    worker.join(timeout=300)
+    assert killed is not None, "no Ray worker was caught running a chunk"
+    np.testing.assert_array_equal(out["cell"].scores, local.scores)
+
+
+def test_two_distillation_seeds_through_ray_equal_two_local_runs(tmp_path, ray_cluster):
+    from distillhub.dataset import Dataset
+
+    run_cli("distill", "cartpole", *TINY_DISTILL, "--seeds", "0,1", "--out", str(tmp_path / "local" / "cp"))
+    proc = run_cli("distill", "cartpole", *TINY_DISTILL, "--seeds", "0..1", "--out", str(tmp_path / "ray" / "cp"),
+                   "--executor", "ray", "--workers", "2")
+    assert "over 2 seeds" in proc.stdout
+    for s in (0, 1):
+        a = Dataset.load(tmp_path / "local" / f"cp-s{s}" / "dataset")
+        b = Dataset.load(tmp_path / "ray" / f"cp-s{s}" / "dataset")
+        assert torch.equal(a.x, b.x) and torch.equal(a.y, b.y) and torch.equal(a.inner_lr, b.inner_lr)
+        assert a.card.meta["results"][-1]["mean"] == b.card.meta["results"][-1]["mean"]
+    seed0 = Dataset.load(tmp_path / "local" / "cp-s0" / "dataset")
+    seed1 = Dataset.load(tmp_path / "local" / "cp-s1" / "dataset")
+    assert not torch.equal(seed0.x, seed1.x)  # the seeds are different runs
+    again = run_cli("distill", "cartpole", *TINY_DISTILL, "--seeds", "0,1", "--out", str(tmp_path / "local" / "cp"),
+                    check=False)
+    assert again.returncode == 2 and "pass --resume" in again.stderr
