@@ -3,6 +3,12 @@ and a naive per-episode loop (one gymnasium env, one learner, step by step) for 
 
     python benchmarks/bench_eval.py            # cells + naive loop
     python benchmarks/bench_eval.py --table1   # also the full Table 1 (10 datasets x 6 distributions)
+    python benchmarks/bench_eval.py --load 2   # threads under load: one 100x100 cell on 1 thread and on the
+                                               # machine's default, with 2 busy processes beside it
+
+``--load N`` starts N processes that spin on a core each (the shared-machine case), times the lambda
+cell with a chunk on one torch thread (what the evaluator does) and on torch's default thread count
+(what it did before), each ``--repeats`` times, and prints both; with ``--load 0`` the quiet case.
 """
 
 from __future__ import annotations
@@ -44,13 +50,48 @@ def naive_episodes(ds, n_episodes: int) -> float:
     return (time.perf_counter() - start) / n_episodes
 
 
+def _spin() -> None:
+    while True:
+        pass
+
+
+def thread_rows(ds, load: int, repeats: int) -> list[dict]:
+    """The lambda cell on one thread and on the default count, with ``load`` busy processes running."""
+    import multiprocessing as mp
+
+    from distillhub.evaluate import core
+
+    default = torch.get_num_threads()
+    busy = [mp.get_context("spawn").Process(target=_spin, daemon=True) for _ in range(load)]
+    for b in busy:
+        b.start()
+    rows = []
+    try:
+        time.sleep(1.0 if load else 0.0)
+        for threads, label in ((1, "1 thread (the evaluator)"), (0, f"{default} threads (torch's default, before)")):
+            core.CHUNK_THREADS = threads
+            times = [evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0).seconds for _ in range(repeats)]
+            rows.append({"what": f"cell 100x100 lambda, {label}, {load} busy processes",
+                         "seconds": f"{min(times):.2f}-{max(times):.2f}", "mean score": None})
+    finally:
+        core.CHUNK_THREADS = 1
+        for b in busy:
+            b.kill()
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--table1", action="store_true", help="also time the whole of Table 1")
+    ap.add_argument("--load", type=int, metavar="N", help="only the thread comparison, with N busy processes")
+    ap.add_argument("--repeats", type=int, default=3, help="timings per configuration with --load (default: 3)")
     ap.add_argument("--dataset", default=str(REF) if REF.exists() else "cartpole-2d-k3")
     args = ap.parse_args()
     ds = load_dataset(args.dataset)
     evaluate(ds, "lambda", n_learners=4, n_episodes=4)  # warm-up
+    if args.load is not None:
+        print(pd.DataFrame(thread_rows(ds, args.load, args.repeats)).to_string(index=False))
+        return
     rows = []
     for dist in ["lambda", "ortho-1", "xe", "xe-1", "random-h", "random-L"]:
         r = evaluate(ds, dist, n_learners=100, n_episodes=100, seed=0)

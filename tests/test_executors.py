@@ -204,3 +204,30 @@ def test_two_distillation_seeds_through_ray_equal_two_local_runs(tmp_path, ray_c
     again = run_cli("distill", "cartpole", *TINY_DISTILL, "--seeds", "0,1", "--out", str(tmp_path / "local" / "cp"),
                     check=False)
     assert again.returncode == 2 and "pass --resume" in again.stderr
+
+
+def test_seeds_run_one_by_one_and_a_runs_cell_aggregates_over_their_folders(tmp_path):
+    """``--seeds`` writes one run folder per seed; a ``runs:`` cell is the mean ± std over them (Table 4's form)."""
+    import json
+    import statistics
+
+    from distillhub.evaluate.tables import load_experiment, run_experiment
+
+    proc = run_cli("rl", "cartpole", "--dims", "1", "--n-steps", "16", "--n-envs", "4", "--minibatch", "32",
+                   "--epochs", "3", "--eval-every", "0", "--final-learners", "3", "--final-episodes", "2",
+                   "--seeds", "0..2", "--out", str(tmp_path / "runs" / "ppo"), "--no-progress")
+    means = [json.loads((tmp_path / "runs" / f"ppo-s{s}" / "run.json").read_text())["result"]["mean"] for s in range(3)]
+    assert "over 3 seeds" in proc.stdout and len(set(means)) > 1
+    (tmp_path / "t.yaml").write_text(
+        "kind: comparison\ntitle: t\ncolumns: [RL]\nrows:\n"
+        "  - {label: one, cells: {RL: {runs: runs/ppo-s*}}}\n"
+        "  - {label: two, cells: {RL: {runs: [runs/ppo-s0, runs/ppo-s2]}}}\n")
+    long, _ = run_experiment(load_experiment(tmp_path / "t.yaml"))
+    one, two = long.set_index("dataset").loc["one"], long.set_index("dataset").loc["two"]
+    assert one["mean"] == pytest.approx(statistics.fmean(means)) and one["std"] == pytest.approx(statistics.stdev(means))
+    assert two["mean"] == pytest.approx((means[0] + means[2]) / 2)
+    assert "over 3 ppo runs" in one["note"]
+    with pytest.raises(DistillhubError, match="matches no run folder"):
+        (tmp_path / "bad.yaml").write_text("kind: comparison\ntitle: t\ncolumns: [RL]\nrows:\n"
+                                           "  - {label: one, cells: {RL: {runs: nowhere-*}}}\n")
+        run_experiment(load_experiment(tmp_path / "bad.yaml"))

@@ -51,6 +51,10 @@ __all__ = [
 ]
 
 RANDOM_AGENT = "random-agent"
+CHUNK_THREADS = 1
+"""torch threads a chunk runs on (0: the process's setting). One: the learners' tensors are small, and on
+a shared machine OpenMP threads spinning at barriers make two threads slower than one (measured by
+``benchmarks/bench_eval.py --load N``); a value of 0 is there for that benchmark."""
 
 
 @dataclass
@@ -327,7 +331,7 @@ def run_chunk(plan: CellPlan, index: int, *, on_step: Callable[[int, int], None]
         g_init.manual_seed(init_seed)
     g_ep = torch.Generator(device=plan.device).manual_seed(episode_seed)
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(CHUNK_THREADS or threads)
     start = time.perf_counter()
     try:
         play = _gaussian_chunk if plan.task.action_space == "continuous" else _discrete_chunk

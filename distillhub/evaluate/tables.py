@@ -374,6 +374,28 @@ def _run_summary(exp: Experiment, ref: str) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+def _runs_row(exp: Experiment, refs: str | list[str], where: str) -> dict[str, Any]:
+    """A ``runs:`` cell: several runs (a list of folders, or one glob such as ``distillation/hopper-k64-s*``),
+    as the paper reports its Table 4: the mean and standard deviation over runs of each run's final mean."""
+    import statistics
+
+    if isinstance(refs, str):
+        base = exp.path.parent
+        folders = sorted(str(p.relative_to(base)) for p in base.glob(refs)) if any(c in refs for c in "*?[") else [refs]
+    else:
+        folders = list(refs)
+    if not folders:
+        raise DistillhubError(f"{exp.path}: cell {where}: `runs: {refs}` matches no run folder")
+    summaries = [_run_summary(exp, f) for f in folders]
+    means = [float(sm["result"]["mean"]) for sm in summaries]
+    first = summaries[0]["result"]
+    return {"mean": statistics.fmean(means), "std": statistics.stdev(means) if len(means) > 1 else 0.0,
+            "n_learners": first.get("n_learners"), "n_episodes": first.get("n_episodes"),
+            "seconds": sum(sm["seconds"] for sm in summaries),
+            "note": f"mean ± std over {len(means)} {summaries[0]['algorithm']} runs of their final means "
+                    f"({', '.join(f'{m:.1f}' for m in means)})"}
+
+
 def convergence_epoch(evals: list[list[float]], fraction: float = 0.9) -> int | None:
     """First (meta-)epoch whose periodic score reached ``fraction`` of the way from the first
     periodic score to the best one (the first evaluation when the curve never improved)."""
@@ -408,13 +430,15 @@ def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: st
             quoted = cell["paper"]
             row = {"mean": quoted["mean"], "std": quoted.get("std"), "n_learners": quoted.get("n_learners"),
                    "n_episodes": quoted.get("n_episodes"), "note": "the paper's number, quoted"}
+        elif "runs" in cell:
+            row = _runs_row(exp, cell["runs"], f"{label} / {col}")
         elif "run" in cell:
             summary = _run_summary(exp, cell["run"])
             row = {**summary["result"], "seconds": summary["seconds"], "note": f"{summary['algorithm']} run, "
                    f"{summary['epochs']} epochs in {summary['seconds']:.0f} s on {summary['hardware']}"}
             conv[(label, col)] = convergence_epoch(summary.get("periodic_evaluations") or [])
         else:
-            raise DistillhubError(f"{exp.path}: cell {label} / {col} needs one of random, dataset, run, paper")
+            raise DistillhubError(f"{exp.path}: cell {label} / {col} needs one of random, dataset, run, runs, paper")
         if row is None:
             evaluated.append(len(long_rows))
         long_rows.append(None if row is None else {**row, "dataset": label, "distribution": col})
