@@ -124,7 +124,7 @@ def score(
 
 
 def evaluate_df(datasets, distributions=("lambda",), *, options: EvalOptions | None = None,
-                **settings: Any) -> pd.DataFrame:
+                executor: Any = None, **settings: Any) -> pd.DataFrame:
     """The evaluator's rows (dataset x distribution) as a DataFrame, for a dataset (a :class:`Dataset`, a
     name or a path) or a list of them, and one distribution (name or spec) or a list.
 
@@ -136,8 +136,11 @@ def evaluate_df(datasets, distributions=("lambda",), *, options: EvalOptions | N
     row's ``note`` says what was used), ``env`` (``Hopper-v4``: the environment to score in, which must be
     each dataset's own), ``precision`` and ``pipeline`` (Atari: ``"bfloat16"`` and ``"ale-vector"`` play
     faster, as ``--precision/--pipeline``) and ``random_agent`` (a uniform-random row per dataset).
+    ``executor`` runs the cells' chunks: ``"local"`` (the default, here), ``"ray"`` or an
+    :class:`~distillhub.executors.Executor`; the rows are the same on any.
 
     >>> dh.evaluate("rl2sl/hopper-k64", obs_norm="warmup", n_learners=20, n_episodes=5)  # doctest: +SKIP
+    >>> dh.evaluate("cartpole-2d-k3", max_envs=2500, executor="ray")  # doctest: +SKIP
     """
     from distillhub.dataset import Dataset
     from distillhub.evaluate.tables import evaluate_table
@@ -147,16 +150,17 @@ def evaluate_df(datasets, distributions=("lambda",), *, options: EvalOptions | N
         datasets = [datasets]
     if isinstance(distributions, str):  # one distribution (or spec), not a sequence of one-letter names
         distributions = [distributions]
-    return evaluate_table([_as_dataset(d) for d in datasets], list(distributions), opts)
+    return evaluate_table([_as_dataset(d) for d in datasets], list(distributions), opts, executor=executor)
 
 
 def evaluate_grid_df(dataset, grid: str = "L=0..5,h=32..256", *, act: str = "tanh", paper_rows: bool = False,
-                     options: EvalOptions | None = None, **settings: Any) -> pd.DataFrame:
+                     options: EvalOptions | None = None, executor: Any = None, **settings: Any) -> pd.DataFrame:
     """One row per (L, h) architecture of ``grid`` (``act`` between layers; ``paper_rows``: rows as the
     paper's Table 5 labels them), each cell evaluated with ``options`` and ``settings`` as in
-    :func:`evaluate_df` (``random_agent`` adds its row, with no ``L`` or ``h``)."""
+    :func:`evaluate_df` (``random_agent`` adds its row, with no ``L`` or ``h``), run by ``executor``."""
     from distillhub.evaluate.tables import evaluate_arch_grid
     from distillhub.learners.spec import LearnerSpec
 
     opts = EvalOptions.of(options, **settings)
-    return evaluate_arch_grid(_as_dataset(dataset), grid, opts, base=LearnerSpec(act=act), paper_rows=paper_rows)
+    return evaluate_arch_grid(_as_dataset(dataset), grid, opts, base=LearnerSpec(act=act), paper_rows=paper_rows,
+                              executor=executor)

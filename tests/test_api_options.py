@@ -92,7 +92,7 @@ def test_options_are_the_evaluators_keywords():
     """``cell_kwargs`` is exactly what ``core.evaluate`` takes besides the dataset, distribution and progress
     callback, ``random_kwargs`` what ``core.evaluate_random`` takes; the CLI has a flag for every field."""
     params = inspect.signature(core.evaluate).parameters
-    assert set(EvalOptions().cell_kwargs()) == set(params) - {"dataset", "distribution", "on_step"}
+    assert set(EvalOptions().cell_kwargs()) == set(params) - {"dataset", "distribution", "on_step", "executor"}
     for name, value in EvalOptions().cell_kwargs().items():
         assert params[name].default == value, f"EvalOptions.{name}'s default differs from core.evaluate's"
     assert set(EvalOptions().random_kwargs()) <= set(inspect.signature(core.evaluate_random).parameters)

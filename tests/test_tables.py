@@ -68,7 +68,7 @@ def test_comparison_table_mixes_random_dataset_run_and_paper_cells(tmp_path):
 def test_comparison_cell_without_a_source_is_refused(tmp_path):
     path = _definition(tmp_path, {"kind": "comparison", "title": "bad", "columns": ["A"],
                                   "rows": [{"label": "x", "cells": {"A": {"distribution": "lambda"}}}]})
-    with pytest.raises(DistillhubError, match="needs one of random, dataset, run, paper"):
+    with pytest.raises(DistillhubError, match="needs one of random, dataset, run, runs, paper"):
         run_experiment(load_experiment(path))
 
 
