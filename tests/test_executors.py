@@ -231,3 +231,21 @@ def test_seeds_run_one_by_one_and_a_runs_cell_aggregates_over_their_folders(tmp_
         (tmp_path / "bad.yaml").write_text("kind: comparison\ntitle: t\ncolumns: [RL]\nrows:\n"
                                            "  - {label: one, cells: {RL: {runs: nowhere-*}}}\n")
         run_experiment(load_experiment(tmp_path / "bad.yaml"))
+
+
+@pytest.mark.slow  # two Atari runs, each finished by a whole uncapped game of Pong: a minute or more
+def test_the_atari_ladder_starts_each_level_from_the_level_above(tmp_path):
+    """``--ladder 4..3``: two chained jobs; level 3's run is initialised from level 4's dataset."""
+    from distillhub.dataset import Dataset
+
+    pytest.importorskip("ale_py")
+    proc = run_cli("distill", "atari", "--game", "Pong", "--k", "2", "--ladder", "4..3", "--meta-epochs", "1",
+                   "--n-envs", "1", "--n-steps", "8", "--minibatch", "8", "--eval-every", "0", "--final-learners", "1",
+                   "--final-episodes", "1", "--eval-max-steps", "50", "--out", str(tmp_path / "pong"), "--no-progress")
+    assert "level 4:" in proc.stdout and "level 3:" in proc.stdout
+    top = Dataset.load(tmp_path / "pong-l4" / "dataset")
+    below = Dataset.load(tmp_path / "pong-l3" / "dataset")
+    assert top.card.meta["encoder"]["level"] == 4 and below.card.meta["encoder"]["level"] == 3
+    assert below.card.meta["provenance"]["initialised_from"] == str(tmp_path / "pong-l4" / "dataset")
+    bad = run_cli("distill", "atari", "--game", "Pong", "--ladder", "3..4", "--out", str(tmp_path / "x"), check=False)
+    assert bad.returncode == 2 and "from the top down" in bad.stderr
