@@ -64,9 +64,48 @@ class CartPoleTrainEnv:
         pass
 
 
+class _GymnasiumBatch:
+    """``n`` gymnasium environments of ``env_id``, unwrapped (the step limit is counted by the train env,
+    not by ``TimeLimit``), stepped one by one: the :class:`distillhub.envs.mjbatch.MuJoCoBatch` of the
+    environments :class:`distillhub.envs.mjbatch.MjBatch` does not reproduce."""
+
+    def __init__(self, env_id: str, n: int) -> None:
+        import gymnasium as gym
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            made = [gym.make(env_id) for _ in range(n)]
+        self.spec = made[0].spec
+        self.envs: list[Any] = [e.unwrapped for e in made]  # each a MujocoEnv (model, data, Box action space)
+        self.model = self.envs[0].model  # every env's model is an identical copy: sizes for the checkpoint
+        self.datas = [e.data for e in self.envs]
+        self.action_space = self.envs[0].action_space
+        self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
+
+    def reset(self, i: int, seed: int | None = None) -> np.ndarray:
+        return self.envs[i].reset(seed=seed)[0]
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = len(self.envs)
+        obs, reward, term = np.zeros((n, self.obs_dim)), np.zeros(n), np.zeros(n, dtype=bool)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for i, e in enumerate(self.envs):
+                obs[i], reward[i], term[i], _, _ = e.step(actions[i])
+        return obs, reward, term
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+
 class MuJoCoTrainEnv:
     """``n_envs`` gymnasium MuJoCo environments stepped in turn, observations normalised by a
     *running* mean/variance (clipped to +-10) that the dataset ships frozen at the end.
+
+    The environments are an :class:`distillhub.envs.mjbatch.MjBatch` where it reproduces gymnasium's
+    environment bit for bit (``backend``: see :func:`distillhub.envs.mjbatch.choose_backend`), else
+    gymnasium's own, unwrapped; the two give the same rollouts and the same checkpoints.
 
     A checkpoint saves each environment's integration state (``mj_getState``) *and* every
     fixed-size array of its ``mjData``: gymnasium's environments read derived quantities (body
@@ -75,25 +114,25 @@ class MuJoCoTrainEnv:
     the run's generator. Together this resumes bit for bit.
     """
 
-    def __init__(self, env_id: str, n_envs: int) -> None:
+    def __init__(self, env_id: str, n_envs: int, *, backend: str | None = None) -> None:
         try:
-            import gymnasium as gym
+            import gymnasium  # noqa: F401
             import mujoco
         except ImportError:
             raise DistillhubError('MuJoCo needs the mujoco package: pip install "distillhub[mujoco]"') from None
+        from distillhub.envs.mjbatch import MjBatch, MuJoCoBatch, choose_backend
+
         self._mj = mujoco
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            made = [gym.make(env_id) for _ in range(n_envs)]
-        spec = made[0].spec
+        self.backend = choose_backend(env_id, backend)
+        self.sim: MuJoCoBatch = MjBatch(env_id, n_envs) if self.backend == "mjbatch" else _GymnasiumBatch(env_id, n_envs)
+        spec = self.sim.spec
         if spec is None or spec.max_episode_steps is None:
             raise DistillhubError(f"`{env_id}` registers no step limit (max_episode_steps): MuJoCo training needs one")
         self.limit: int = spec.max_episode_steps
-        # the step limit is counted here, not by TimeLimit; each a MujocoEnv (model, data, Box action space)
-        self.envs: list[Any] = [e.unwrapped for e in made]
-        self.low = self.envs[0].action_space.low.astype(np.float64)
-        self.high = self.envs[0].action_space.high.astype(np.float64)
-        self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
+        self.n_envs = n_envs
+        self.low = self.sim.action_space.low.astype(np.float64)
+        self.high = self.sim.action_space.high.astype(np.float64)
+        self.obs_dim = self.sim.obs_dim
         self.norm = RunningNorm(self.obs_dim)
         self.steps = np.zeros(n_envs, dtype=np.int64)
         self.raw = np.zeros((n_envs, self.obs_dim))
@@ -109,27 +148,23 @@ class MuJoCoTrainEnv:
         return self.norm(torch.as_tensor(raw))
 
     def reset(self, generator: torch.Generator) -> torch.Tensor:
-        for i, e in enumerate(self.envs):
-            self.raw[i], _ = e.reset(seed=_seed(generator))
+        for i in range(self.n_envs):
+            self.raw[i] = self.sim.reset(i, seed=_seed(generator))
         self.steps[:] = 0
         return self._normalise(self.raw, update=True)
 
     def step(self, actions: torch.Tensor):
         a = np.clip(actions.detach().double().cpu().numpy(), self.low, self.high)
-        n = len(self.envs)
-        reward, term = np.zeros(n, dtype=np.float32), np.zeros(n, dtype=bool)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            for i, e in enumerate(self.envs):
-                self.raw[i], reward[i], term[i], _, _ = e.step(a[i])
+        raw, reward, term = self.sim.step(a)
+        self.raw[:] = raw
         self.steps += 1
         trunc = (self.steps >= self.limit) & ~term
         obs = self._normalise(self.raw, update=True)
-        return obs, torch.from_numpy(reward), torch.from_numpy(term), torch.from_numpy(trunc)
+        return obs, torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(term), torch.from_numpy(trunc)
 
     def reset_done(self, done: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         for i in torch.nonzero(done).flatten().tolist():
-            self.raw[i], _ = self.envs[i].reset(seed=_seed(generator))
+            self.raw[i] = self.sim.reset(i, seed=_seed(generator))
             self.steps[i] = 0
         return self._normalise(self.raw, update=False)
 
@@ -148,20 +183,21 @@ class MuJoCoTrainEnv:
     def get_state(self) -> dict[str, Any]:
         mj = self._mj
         phys, arrays = [], []
-        for e in self.envs:
-            buf = np.empty(mj.mj_stateSize(e.model, self._spec))
-            mj.mj_getState(e.model, e.data, buf, self._spec)
+        model = self.sim.model
+        for data in self.sim.datas:
+            buf = np.empty(mj.mj_stateSize(model, self._spec))
+            mj.mj_getState(model, data, buf, self._spec)
             phys.append(buf)
-            arrays.append({k: torch.from_numpy(v.copy()) for k, v in self._arrays(e.data).items()})
+            arrays.append({k: torch.from_numpy(v.copy()) for k, v in self._arrays(data).items()})
         return {"physics": torch.from_numpy(np.stack(phys)), "arrays": arrays, "steps": torch.from_numpy(self.steps.copy()),
                 "raw": torch.from_numpy(self.raw.copy()), "norm_mean": self.norm.mean.clone(),
                 "norm_var": self.norm.var.clone(), "norm_count": float(self.norm.count)}
 
     def set_state(self, st: dict[str, Any]) -> None:
         mj = self._mj
-        for e, buf, arrays in zip(self.envs, st["physics"].numpy(), st["arrays"]):
-            mj.mj_setState(e.model, e.data, np.ascontiguousarray(buf), self._spec)
-            mine = self._arrays(e.data)
+        for data, buf, arrays in zip(self.sim.datas, st["physics"].numpy(), st["arrays"]):
+            mj.mj_setState(self.sim.model, data, np.ascontiguousarray(buf), self._spec)
+            mine = self._arrays(data)
             for name, value in arrays.items():
                 if name in mine and mine[name].shape == tuple(value.shape):
                     mine[name][...] = value.numpy()
@@ -170,8 +206,7 @@ class MuJoCoTrainEnv:
         self.norm.mean, self.norm.var, self.norm.count = st["norm_mean"].clone(), st["norm_var"].clone(), st["norm_count"]
 
     def close(self) -> None:
-        for e in self.envs:
-            e.close()
+        self.sim.close()
 
 
 class AtariTrainEnv:

@@ -84,6 +84,10 @@ class VectorEpisodes(EpisodeBatch):
     def _to_actions(self, actions: torch.Tensor) -> np.ndarray:
         raise NotImplementedError
 
+    def _env_step(self, actions: np.ndarray, running: torch.Tensor):
+        """``self.env.step(actions)``; ``running`` (the slots still playing) lets a subclass skip the others."""
+        return self.env.step(actions)
+
     def observation(self) -> torch.Tensor:
         if self._obs is None:
             raise RuntimeError(f"{type(self).__name__}.observation() before reset()")
@@ -103,7 +107,7 @@ class VectorEpisodes(EpisodeBatch):
     def step(self, actions: torch.Tensor):
         """Returns ``(obs, reward, terminated, truncated)``; finished slots get reward 0."""
         running = ~self.done
-        raw, reward, term, trunc, _ = self.env.step(self._to_actions(actions))
+        raw, reward, term, trunc, _ = self._env_step(self._to_actions(actions), running)
         reward = self._tensor(reward, np.float32)
         term = self._tensor(term, bool) & running
         self.steps = self.steps + running.long()
