@@ -17,7 +17,8 @@ from distillhub.evaluate.rollout import sample_actions
 if TYPE_CHECKING:
     from distillhub.protocols import TrainEnv
 
-__all__ = ["EpisodeTracker", "Rollout", "autocast", "clipped_surrogate", "collect_rollout", "gae", "mlp_critic"]
+__all__ = ["EpisodeTracker", "Rollout", "autocast", "clipped_surrogate", "collect_rollout", "gae", "mean_of",
+           "mlp_critic", "to_cpu"]
 
 
 def autocast(precision: str, device: str | torch.device = "cpu"):
@@ -94,6 +95,25 @@ class Rollout:
         return Rollout(self.obs.reshape(t * e, *self.obs.shape[2:]), self.actions.reshape(t * e, *self.actions.shape[2:]),
                        self.logprobs.reshape(-1), self.advantages.reshape(-1), self.returns.reshape(-1))
 
+    def to(self, device: str | torch.device) -> Rollout:
+        """The rollout on ``device`` (the same tensors where they are there already)."""
+        return Rollout(self.obs.to(device), self.actions.to(device), self.logprobs.to(device),
+                       self.advantages.to(device), self.returns.to(device))
+
+
+def mean_of(values: list[torch.Tensor]) -> float:
+    """The mean of scalar tensors as Python floats added in order, as ``total += float(v)`` would add them, with
+    one device-to-host copy for them all (a per-update ``float()`` waits for a GPU every minibatch)."""
+    total = 0.0
+    for v in torch.stack(values).tolist():
+        total += v
+    return total / len(values)
+
+
+def to_cpu(out):
+    """A network's output (a tensor, or a tuple of them such as a Gaussian's mean and log-std) on the CPU."""
+    return tuple(o.cpu() for o in out) if isinstance(out, tuple) else out.cpu()
+
 
 @torch.no_grad()
 def collect_rollout(
@@ -110,6 +130,7 @@ def collect_rollout(
     sample: Callable | None = None,
     policy_value: Callable | None = None,
     reward_clip: float = 0.0,
+    device: str | torch.device = "cpu",
 ) -> tuple[Rollout, torch.Tensor]:
     """Run ``n_steps`` in the auto-resetting batched ``env`` (a :class:`~distillhub.protocols.TrainEnv`) from
     ``obs``; return the rollout (with GAE advantages) and the observation to continue from.
@@ -120,6 +141,10 @@ def collect_rollout(
     ``reward_clip > 0`` trains on rewards clipped to ``[-reward_clip, reward_clip]`` (the tracker still
     counts the raw game score). ``policy_value(obs) -> (out, value [E, 1])``, where given, replaces ``policy`` and ``critic`` at
     each step (a policy and critic that share an encoder run it once).
+
+    The networks run on ``device``; ``env``, ``obs``, the rollout and the sampling stay on the CPU: each
+    step's observations go to the device and the outputs come back before actions are drawn, so the
+    actions are drawn from the CPU ``generator`` in the same order on every device.
     """
     e = obs.shape[0]
     obs_buf = torch.empty(n_steps, *obs.shape)
@@ -130,10 +155,12 @@ def collect_rollout(
     val_buf = torch.empty(n_steps, e)
     boot_buf = torch.zeros(n_steps, e)
     for t in range(n_steps):
+        x = obs.to(device)
         if policy_value is not None:
-            out, value = policy_value(obs)
+            out, value = policy_value(x)
         else:
-            out, value = policy(obs), critic(obs)
+            out, value = policy(x), critic(x)
+        out, value = to_cpu(out), value.cpu()
         if sample is None:
             action = sample_actions(out, generator)
             logp = torch.log_softmax(out, -1).gather(-1, action[:, None]).squeeze(-1)
@@ -146,13 +173,13 @@ def collect_rollout(
         next_obs, reward, terminated, truncated = env.step(action)
         done = terminated | truncated
         if truncated.any():
-            boot_buf[t] = torch.where(truncated, critic(next_obs).squeeze(-1), 0.0)
+            boot_buf[t] = torch.where(truncated, critic(next_obs.to(device)).squeeze(-1).cpu(), 0.0)
         rew_buf[t], done_buf[t] = reward.clamp(-reward_clip, reward_clip) if reward_clip else reward, done.float()
         tracker.update(reward, done)
         obs = env.reset_done(done, generator)
     if act_buf is None:
         raise ValueError(f"a rollout needs at least one step, got n_steps = {n_steps}")
-    next_value = critic(obs).squeeze(-1)
+    next_value = critic(obs.to(device)).squeeze(-1).cpu()
     adv, ret = gae(rew_buf, val_buf, done_buf, boot_buf, next_value, gamma=gamma, gae_lambda=gae_lambda)
     return Rollout(obs_buf, act_buf, logp_buf, adv, ret), obs
 

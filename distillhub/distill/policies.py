@@ -106,12 +106,27 @@ class DistilledData:
         return [self.x, self.y, self.inner_lr, *extra, *self.encoder.values()]
 
     def tensors(self) -> dict[str, torch.Tensor]:
-        """Detached copies keyed by their artifact names."""
+        """Detached CPU copies keyed by their artifact names (what datasets, snapshots and checkpoints hold,
+        wherever the parameters live)."""
         out = {"x": self.x, "y": self.y, "inner_lr": self.inner_lr}
         if self.y_logstd is not None:
             out["y_logstd"] = self.y_logstd
         out.update(self.encoder)
-        return {k: v.detach().clone() for k, v in out.items()}
+        return {k: v.detach().cpu().clone() for k, v in out.items()}
+
+    def to(self, device: str | torch.device) -> DistilledData:
+        """The data with its parameters on ``device``: itself where they are there already, else new leaves
+        (so build the optimiser, and anything holding the encoder, after moving)."""
+        dev = torch.device(device)
+        if all(p.device == dev for p in self.parameters()):
+            return self
+
+        def move(p: nn.Parameter) -> nn.Parameter:
+            return nn.Parameter(p.detach().to(dev))
+
+        return DistilledData(move(self.x), move(self.y), move(self.inner_lr),
+                             None if self.y_logstd is None else move(self.y_logstd),
+                             {k: move(v) for k, v in self.encoder.items()})
 
     def load(self, tensors: dict[str, torch.Tensor]) -> None:
         with torch.no_grad():

@@ -20,7 +20,7 @@ from typing import Any, cast
 import torch
 
 from distillhub.dataset import Dataset
-from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout
+from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout, mean_of
 from distillhub.distill.policies import (
     CNNLearner,
     DistilledData,
@@ -46,13 +46,16 @@ from distillhub.envs.training import make_train_env
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import evaluate
 from distillhub.learners.distributions import get_distribution
+from distillhub.limits import check_device
 
 __all__ = ["FINAL_SEED", "SELECTION_SEED", "PPMORun", "task_of"]
 
 SELECTION_SEED = 1234  # periodic evaluations (model selection)
 FINAL_SEED = 0  # the card's reported evaluation, on fresh learners and episodes
 BUDGET_KEYS = {"meta_epochs", "epochs", "time_budget_s", "checkpoint_every_s", "checkpoint_every", "threads",
-               "final_learners", "final_episodes"}
+               "final_learners", "final_episodes", "device"}
+"""Settings a resumed run may change: its budgets, and where it computes (``threads``, ``device``: a checkpoint
+holds CPU tensors and CPU generators, so a run started on a GPU continues on a CPU and back)."""
 
 
 def task_of(settings) -> Task:
@@ -81,9 +84,17 @@ def default_name(s: PPMOSettings, task: Task) -> str:
 
 
 class PPMORun:
-    """One resumable PPMO run writing into ``out_dir`` (checkpoint, curves, final dataset)."""
+    """One resumable PPMO run writing into ``out_dir`` (checkpoint, curves, final dataset).
+
+    On ``settings.device`` live the dataset, the critic, each meta-epoch's learner and the whole
+    meta-gradient; the environments, the rollout buffers and every random generator stay on the CPU,
+    so the draws (learner specs and inits, resets, action uniforms, minibatch permutations) are the same
+    numbers on every device. Periodic and final evaluations run on the device too (the evaluator's own
+    ``device``, whose episode generator is the device's: a CUDA cell draws other episodes than a CPU one).
+    """
 
     def __init__(self, settings: PPMOSettings, out_dir: str | Path, *, name: str | None = None) -> None:
+        self.device = check_device(settings.device)  # cuda where there is none: one line, before anything runs
         self.s = settings
         self.task = task_of(settings)
         if self.s.k <= 0:
@@ -94,7 +105,7 @@ class PPMORun:
         if not 0 <= level <= 4:
             raise DistillhubError(f"--encoder-level must be 0..4 (5 would leave no learner: that is plain RL, "
                                   f"`distillhub rl atari`), got {level}")
-        autocast(self.s.precision)  # an unknown precision fails here, before any environment starts
+        autocast(self.s.precision, self.device)  # an unknown precision fails here, before any environment starts
         self.name = name or default_name(self.s, self.task)
         self.out = Path(out_dir)
         self.dist = get_distribution(self.s.distribution)
@@ -123,7 +134,7 @@ class PPMORun:
             torch.nn.Parameter(x0), torch.nn.Parameter(y0), torch.nn.Parameter(torch.tensor(float(s.inner_lr))),
             torch.nn.Parameter(torch.zeros(1, task.n_actions)) if cont else None,
             init_encoder(s.encoder_level, self.g),
-        )
+        ).to(self.device)
         if s.init_from:
             self._load_init(Path(s.init_from))
         if s.critic not in ("auto", "separate", "encoder"):
@@ -131,8 +142,8 @@ class PPMORun:
         self.shared_critic = s.critic == "encoder" or (s.critic == "auto" and s.encoder_level > 0)
         if self.shared_critic and not s.encoder_level:
             raise DistillhubError("--critic encoder needs an encoder: pass --encoder-level 1..4 (or --critic separate)")
-        self.critic = EncoderCritic(self.data.encoder, s.encoder_level, self.g) if self.shared_critic else \
-            make_critic(task, self.g)
+        self.critic = (EncoderCritic(self.data.encoder, s.encoder_level, self.g) if self.shared_critic else
+                       make_critic(task, self.g)).to(self.device)
         groups: list[Any] = self.data.parameters()
         if s.inner_lr_lr:  # the inner lr on its own, slower step (Adam moves a lone scalar at its full lr)
             groups = [{"params": [p for p in groups if p is not self.data.inner_lr]},
@@ -198,11 +209,11 @@ class PPMORun:
 
     # ------------------------------------------------------------------ one meta-epoch
     def meta_epoch(self) -> dict[str, Any]:
-        s, data, learner = self.s, self.data, self.learner
-        amp = autocast(s.precision)
+        s, data, learner, dev = self.s, self.data, self.learner, self.device
+        amp = autocast(s.precision, dev)
         clock = PhaseClock()
         spec = self.dist.sample(1, self.g)[0]
-        theta0 = learner.init(spec, self.g)
+        theta0 = tuple(p.to(dev) for p in learner.init(spec, self.g))  # drawn on the CPU, as on every device
         with torch.no_grad(), amp:
             theta1 = learner.train(theta0, data, spec)
 
@@ -218,14 +229,14 @@ class PPMORun:
             roll, self.obs = collect_rollout(
                 policy, self.critic, self.env, self.obs, s.n_steps, self.g, self.tracker,
                 gamma=s.gamma, gae_lambda=s.gae_lambda, sample=learner.policy.sample,
-                policy_value=policy_value if self.shared_critic else None, reward_clip=s.reward_clip,
+                policy_value=policy_value if self.shared_critic else None, reward_clip=s.reward_clip, device=dev,
             )
-        flat = roll.flat()
+        flat = roll.flat().to(dev)
         n = flat.logprobs.shape[0]
-        stats: dict[str, float] = {"pg_loss": 0.0, "v_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clipfrac": 0.0}
-        updates = 0
+        keys = ("pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac")
+        parts: dict[str, list[torch.Tensor]] = {k: [] for k in keys}  # read once at the end: no sync per update
         for _ in range(s.policy_epochs):
-            perm = torch.randperm(n, generator=self.g)
+            perm = torch.randperm(n, generator=self.g).to(dev)
             for lo in range(0, n, s.minibatch):
                 mb = perm[lo : lo + s.minibatch]
                 if self.shared_critic:
@@ -233,10 +244,9 @@ class PPMORun:
                 else:
                     _, st, v_loss = self._update(theta0, spec, flat, mb, amp, clock)
                 for key in ("pg_loss", "entropy", "approx_kl", "clipfrac"):
-                    stats[key] += float(st[key])
-                stats["v_loss"] += float(v_loss.detach())
-                updates += 1
-        row = {k: v / updates for k, v in stats.items()}
+                    parts[key].append(st[key])
+                parts["v_loss"].append(v_loss.detach())
+        row = {k: mean_of(parts[k]) for k in keys}
         row["inner_lr"] = float(data.inner_lr.detach())
         if data.y_logstd is not None:
             row["log_std"] = float((2.0 * data.inner_lr * data.y_logstd / data.y_logstd.numel()).mean().detach())
@@ -323,7 +333,7 @@ class PPMORun:
         ale-py's C++ emulators in bfloat16, several times faster than the card's gymnasium pipeline, with
         the same frames except right after a reset; the card's result always uses the card's pipeline."""
         extra: dict[str, Any] = dict(self.task.impl.fast_play) if fast else {}
-        return evaluate(ds, self.s.distribution, n_learners=n, n_episodes=m, seed=seed,
+        return evaluate(ds, self.s.distribution, n_learners=n, n_episodes=m, seed=seed, device=self.device,
                         max_steps=(self.s.eval_max_steps or None) if fast else None, **extra)
 
     def periodic_eval(self) -> float:
@@ -358,7 +368,7 @@ class PPMORun:
             "kind": "distilled", "algorithm": "ppmo", "meta_epochs": self.epoch, "selected_meta_epoch": best["epoch"],
             "selection": f"best periodic {self.s.eval_learners}x{self.s.eval_episodes} evaluation (seed {SELECTION_SEED})",
             "seed": self.s.seed, "wall_time_s": round(self.elapsed, 1), "selected_at_s": round(best["elapsed"], 1),
-            "hardware": hardware(), "code_version": code_version(), "settings": dataclasses.asdict(self.s),
+            "hardware": hardware(self.device), "code_version": code_version(), "settings": dataclasses.asdict(self.s),
         }
         if self.s.init_from:
             ds.card.meta["provenance"]["initialised_from"] = self.s.init_from
@@ -371,23 +381,28 @@ class PPMORun:
         ds.save(self.out / "dataset")
         write_curves(self.out / "curves.csv", self.history)
         plot_curves(self.out / "curves.png", self.history, x="meta_epoch", title=f"PPMO {self.name}")
-        write_run_summary(self, algorithm="ppmo", result=res.row(), datapoints=self.s.k, extra={
+        write_run_summary(self, algorithm="ppmo", result=res.row(), datapoints=self.s.k, device=self.device, extra={
             "name": self.name, "encoder_level": self.s.encoder_level, "selected_meta_epoch": best["epoch"],
-            "kshot_seconds_per_learner": kshot_seconds(ds, self.s.distribution)})
+            "kshot_seconds_per_learner": kshot_seconds(ds, self.s.distribution, device=self.device)})
         return ds
 
 
-def kshot_seconds(ds: Dataset, distribution: str, n: int = 16, repeats: int = 3) -> float:
+def kshot_seconds(ds: Dataset, distribution: str, n: int = 16, repeats: int = 3, *,
+                  device: str | torch.device = "cpu") -> float:
     """Seconds to initialise and train one learner one step on ``ds`` when ``n`` are trained together
-    (best of ``repeats``), on this machine's CPU."""
+    (best of ``repeats``), on ``device`` (the learners are drawn on the CPU and moved, as the evaluator
+    does; a CUDA timing waits for the device to finish)."""
     import time
 
     dist = get_distribution(distribution)
+    dev = torch.device(device)
     best = math.inf
     for r in range(repeats):
         g = torch.Generator().manual_seed(r)
         t0 = time.perf_counter()
         specs = dist.sample(n, g)
-        ds.train(ds.task.impl.learner_batch(ds, specs, g, "cpu"))
+        ds.train(ds.task.impl.learner_batch(ds, specs, g, dev))
+        if dev.type == "cuda":
+            torch.cuda.synchronize(dev)
         best = min(best, time.perf_counter() - t0)
     return round(best / n, 5)

@@ -2,7 +2,8 @@
 
 The policy is the same network a learner is (alpha_c on cart-pole, the Gaussian MLP on MuJoCo,
 alpha_a on Atari), trained with Adam together with a separate critic; environments, rollouts and
-checkpoints are PPMO's (see :mod:`distillhub.envs.training`).
+checkpoints are PPMO's (see :mod:`distillhub.envs.training`). On ``settings.device`` live the policy,
+the critic and the updates; the environments and the generator stay on the CPU, as in PPMO.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from typing import Any
 
 import torch
 
-from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout
+from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout, mean_of
 from distillhub.distill.policies import learner_family, make_critic
 from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
@@ -22,6 +23,7 @@ from distillhub.envs.training import make_train_env
 from distillhub.evaluate.core import cell_seeds, score_policies
 from distillhub.evaluate.stats import summarize
 from distillhub.learners.spec import LearnerSpec
+from distillhub.limits import check_device
 
 __all__ = ["PPORun"]
 
@@ -30,16 +32,17 @@ class PPORun:
     """A resumable PPO run; the policy is a learner-spec network trained with Adam."""
 
     def __init__(self, settings: PPOSettings, out_dir: str | Path) -> None:
+        self.device = check_device(settings.device)  # cuda where there is none: one line, before anything runs
         self.s = settings
         self.task = task_of(settings)
         self.out = Path(out_dir)
         self.spec = LearnerSpec.parse(settings.learner)
-        autocast(settings.precision)  # an unknown precision fails here, before any environment starts
-        s, task = self.s, self.task
+        autocast(settings.precision, self.device)  # an unknown precision fails here, before any environment starts
+        s, task, dev = self.s, self.task, self.device
         self.family = learner_family(task, 0)
-        self.g = torch.Generator().manual_seed(s.seed)
-        self.params = [torch.nn.Parameter(p.clone()) for p in self.family.init(self.spec, self.g)]
-        self.critic = make_critic(task, self.g)
+        self.g = torch.Generator().manual_seed(s.seed)  # drawn on the CPU on every device, then moved
+        self.params = [torch.nn.Parameter(p.clone().to(dev)) for p in self.family.init(self.spec, self.g)]
+        self.critic = make_critic(task, self.g).to(dev)
         self.opt = torch.optim.Adam([*self.params, *self.critic.parameters()], lr=s.lr, eps=s.adam_eps)
         self.env = make_train_env(task, s.n_envs)
         self.obs = self.env.reset(self.g)
@@ -74,18 +77,18 @@ class PPORun:
         self.epoch, self.elapsed, self.history = st["epoch"], st["elapsed"], list(st["history"])
 
     def epoch_step(self) -> dict[str, Any]:
-        s = self.s
-        amp = autocast(s.precision)
+        s, dev = self.s, self.device
+        amp = autocast(s.precision, dev)
         with amp:
             roll, self.obs = collect_rollout(self.policy, self.critic, self.env, self.obs, s.n_steps, self.g,
                                              self.tracker, gamma=s.gamma, gae_lambda=s.gae_lambda,
-                                             sample=self.family.policy.sample, reward_clip=s.reward_clip)
-        flat = roll.flat()
+                                             sample=self.family.policy.sample, reward_clip=s.reward_clip, device=dev)
+        flat = roll.flat().to(dev)
         n = flat.logprobs.shape[0]
-        acc = {"pg_loss": 0.0, "v_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0}
-        updates = 0
+        keys = ("pg_loss", "v_loss", "entropy", "approx_kl")
+        parts: dict[str, list[torch.Tensor]] = {k: [] for k in keys}  # read once at the end: no sync per update
         for _ in range(s.policy_epochs):
-            perm = torch.randperm(n, generator=self.g)
+            perm = torch.randperm(n, generator=self.g).to(dev)
             for lo in range(0, n, s.minibatch):
                 mb = perm[lo : lo + s.minibatch]
                 with amp:
@@ -99,16 +102,16 @@ class PPORun:
                 torch.nn.utils.clip_grad_norm_([*self.params, *self.critic.parameters()], s.max_grad_norm)
                 self.opt.step()
                 for key in ("pg_loss", "entropy", "approx_kl"):
-                    acc[key] += float(st[key])
-                acc["v_loss"] += float(v_loss.detach())
-                updates += 1
-        row = {k: v / updates for k, v in acc.items()}
+                    parts[key].append(st[key])
+                parts["v_loss"].append(v_loss.detach())
+        row = {k: mean_of(parts[k]) for k in keys}
         row["train_return"] = self.tracker.mean
         return row
 
     def evaluate(self, n_copies: int, n_episodes: int, seed: int) -> dict[str, Any]:
-        """``n_copies`` copies of the current policy, ``n_episodes`` episodes each, actions sampled."""
-        g = torch.Generator().manual_seed(cell_seeds(seed)[1])
+        """``n_copies`` copies of the current policy, ``n_episodes`` episodes each, actions sampled, on the run's
+        device with the episode generator there (as the evaluator's cells: a CUDA run draws other episodes)."""
+        g = torch.Generator(device=self.device).manual_seed(cell_seeds(seed)[1])
         task = self.task
         extra: dict[str, Any] = {}
         with torch.no_grad():
@@ -117,7 +120,8 @@ class PPORun:
                 *mlp, log_std = params
                 std = log_std[:1].exp().reshape(1, 1, -1)
                 policy = task.impl.policy_copies(self.spec, tuple(mlp), n_copies)
-                extra = {"sample": lambda mean, gen: mean + std * torch.randn(mean.shape, generator=gen)}
+                extra = {"sample": lambda mean, gen: mean + std * torch.randn(mean.shape, generator=gen,
+                                                                              device=mean.device)}
                 train_norm = self.env.norm  # None unless the family normalises observations (MuJoCo)
                 if train_norm is not None:
                     from distillhub.envs.mujoco import RunningNorm
@@ -126,10 +130,10 @@ class PPORun:
             else:
                 policy = task.impl.policy_copies(self.spec, params, n_copies)
 
-            scores = score_policies(policy, task, n_copies, n_episodes, generator=g,
+            scores = score_policies(policy, task, n_copies, n_episodes, generator=g, device=self.device,
                                     max_steps=self.s.eval_max_steps or None, **extra)
         return {"n_learners": n_copies, "n_episodes": n_episodes, "seed": seed,
-                **summarize(scores.double().numpy(), seed=seed)}
+                **summarize(scores.double().cpu().numpy(), seed=seed)}
 
     def checkpoint(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
@@ -150,7 +154,7 @@ class PPORun:
             plot_curves(self.out / "curves.png", self.history, x="epoch", title=self.label)
             res = self.evaluate(self.s.final_learners, self.s.final_episodes, FINAL_SEED)
             write_run_summary(self, algorithm="ppo", result={"distribution": "ppo", **res},
-                              datapoints=self.epoch * self.s.n_envs * self.s.n_steps)
+                              datapoints=self.epoch * self.s.n_envs * self.s.n_steps, device=self.device)
             return res
         finally:
             self.env.close()

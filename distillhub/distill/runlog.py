@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import os
 import platform
@@ -24,6 +25,7 @@ __all__ = [
     "code_version",
     "hardware",
     "load_checkpoint",
+    "on_cpu",
     "plot_curves",
     "save_checkpoint",
     "sigterm_as_interrupt",
@@ -51,10 +53,30 @@ class PhaseClock:
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
-    """Write atomically (temporary file, then rename) so a kill never leaves half a checkpoint."""
+    """Write atomically (temporary file, then rename) so a kill never leaves half a checkpoint. Tensors are
+    saved on the CPU (a run on a GPU writes what a CPU-only machine can load and resume)."""
     tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
+    torch.save(on_cpu(state), tmp)
     os.replace(tmp, path)
+
+
+def on_cpu(obj: Any) -> Any:
+    """``obj`` with every tensor in its dicts, lists and tuples on the CPU. What holds no tensor elsewhere is
+    returned as it is (a CPU run saves the very objects it did before); a copied dict keeps its type and
+    attributes (a module's ``state_dict`` keeps its ``_metadata``)."""
+    if isinstance(obj, torch.Tensor):
+        return obj.cpu()
+    if isinstance(obj, dict):
+        items = {k: on_cpu(v) for k, v in obj.items()}
+        if all(items[k] is v for k, v in obj.items()):
+            return obj
+        out = copy.copy(obj)
+        out.update(items)
+        return out
+    if isinstance(obj, (list, tuple)):
+        moved = [on_cpu(v) for v in obj]
+        return obj if all(a is b for a, b in zip(moved, obj)) else type(obj)(moved)
+    return obj
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -107,8 +129,12 @@ def plot_curves(path: Path, rows: list[dict[str, Any]], *, x: str, title: str) -
     fig.savefig(path, dpi=110)
 
 
-def hardware() -> str:
-    return f"{platform.machine()} {os.cpu_count()} cores, torch {torch.__version__} ({torch.get_num_threads()} threads)"
+def hardware(device: str | torch.device | None = None) -> str:
+    """This machine for provenance: CPU, torch and its threads, and the GPU where ``device`` is one."""
+    text = f"{platform.machine()} {os.cpu_count()} cores, torch {torch.__version__} ({torch.get_num_threads()} threads)"
+    if device is not None and torch.device(device).type == "cuda":
+        text += f", {torch.cuda.get_device_name(torch.device(device))} (CUDA {torch.version.cuda})"
+    return text
 
 
 def code_version() -> str:
@@ -197,7 +223,8 @@ def start(run: Run, *, resume: bool) -> None:
     run.out.mkdir(parents=True, exist_ok=True)
 
 
-def write_run_summary(run: Run, *, algorithm: str, result: dict[str, Any], datapoints: int, extra: dict[str, Any] | None = None) -> Path:
+def write_run_summary(run: Run, *, algorithm: str, result: dict[str, Any], datapoints: int,
+                      extra: dict[str, Any] | None = None, device: str | torch.device | None = None) -> Path:
     """``OUT/run.json``: what Tables 2-4 read from a run (settings, cost, final result, hardware)."""
     import dataclasses
     import json
@@ -209,7 +236,8 @@ def write_run_summary(run: Run, *, algorithm: str, result: dict[str, Any], datap
         "datapoints": datapoints, "result": {k: result[k] for k in result if k in (
             "distribution", "n_learners", "n_episodes", "seed", "mean", "std", "iqm", "ci_low", "ci_high")},
         "periodic_evaluations": [[int(e), float(v)] for e, v in evals],
-        "hardware": hardware(), "code_version": code_version(), "settings": dataclasses.asdict(run.s), **(extra or {}),
+        "hardware": hardware(device), "code_version": code_version(), "settings": dataclasses.asdict(run.s),
+        **(extra or {}),
     }
     path = run.out / "run.json"
     path.write_text(json.dumps(summary, indent=2) + "\n")

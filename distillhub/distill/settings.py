@@ -81,6 +81,13 @@ class _Common:
     """Compute dtype of the networks' forward passes (float32 or bfloat16, by autocast; parameters, optimiser
     state and losses stay float32). bfloat16 runs Atari's convolutions about 3x faster on CPUs with AMX /
     AVX512-BF16 and on GPUs; elsewhere it can be slower."""
+    device: str = "cpu"
+    """Where the networks and their updates run (PPMO's dataset, learners, critic and meta-gradient; PPO's policy and
+    critic), and the periodic and final evaluations: cpu, cuda, cuda:N or auto (CUDA when there is one). The
+    environments and the random generators stay on the CPU (observations go to the device, actions come back), so the
+    draws are the same on every device; checkpoints hold CPU tensors, so a run may resume on another device. On a GPU
+    the numbers differ from the CPU's by float rounding (a long run drifts apart, as on two machines), and an
+    evaluation draws its episodes from the device's generator."""
 
 
 @dataclass

@@ -18,6 +18,10 @@ batch, so :func:`train_policies` runs torch on one thread and parallelises acros
 Against ``PPORun`` itself (``nn.Linear`` critic: ``addmm`` instead of ``baddbmm``) the same run agrees
 to float rounding (about 1e-7 after one epoch), not bit for bit, and sampled actions make the two drift
 apart over a long run, as two runs on two machines would.
+
+**On a GPU** (``device="cuda"``) the weights, critics, forward passes and updates run there while the
+environment, the generators and the action sampling stay on the CPU: the same draws in the same order,
+with logits and values brought back each step, so a policy agrees with its CPU run to float rounding.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from distillhub.evaluate.core import cell_seeds
 from distillhub.evaluate.rollout import gumbel_argmax, run_episodes
 from distillhub.learners.spec import HIDDEN_GAIN, LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward
+from distillhub.limits import check_device
 
 __all__ = [
     "PPO_FIELDS",
@@ -210,7 +215,9 @@ class _Group:
 class BatchedPPO:
     """``members`` (spec, seed) PPO policies on ``task``, trained together (see the module docstring)."""
 
-    def __init__(self, task: Task, members: Sequence[tuple[LearnerSpec, int]], config: PPOConfig | None = None) -> None:
+    def __init__(self, task: Task, members: Sequence[tuple[LearnerSpec, int]], config: PPOConfig | None = None, *,
+                 device: str | torch.device = "cpu") -> None:
+        self.device = dev = check_device(device)
         check_trainable(task)
         config = config or PPOConfig()
         if not members:
@@ -237,11 +244,11 @@ class BatchedPPO:
         for key in sorted(by_shape):
             n = len(by_shape[key])
             rows = slice(start, start + n)
-            stacked = [torch.cat([policy_params[r][j] for r in range(rows.start, rows.stop)]).requires_grad_()
+            stacked = [torch.cat([policy_params[r][j] for r in range(rows.start, rows.stop)]).to(dev).requires_grad_()
                        for j in range(len(policy_params[start]))]
             self.groups.append(_Group(rows, key[2], stacked))
             start += n
-        self.critic = [torch.stack([c[j] for c in critic_params]).requires_grad_() for j in range(6)]
+        self.critic = [torch.stack([c[j] for c in critic_params]).to(dev).requires_grad_() for j in range(6)]
         self.opt = torch.optim.Adam([p for gr in self.groups for p in gr.params] + self.critic, lr=config.lr,
                                     eps=config.adam_eps)
         self.env = _RowSeededCartPole(task.env_kwargs["dims"], self.gens, config.n_envs)
@@ -271,16 +278,17 @@ class BatchedPPO:
         logp_buf, rew_buf, done_buf, val_buf = (torch.empty(T, P, E) for _ in range(4))
         boot_buf = torch.zeros(T, P, E)
         ended_sum, ended_n = torch.zeros(P), torch.zeros(P)
-        obs = self.obs
+        obs, dev = self.obs, self.device
         for t in range(T):
-            out, value = self.logits(obs), self.values(obs)
+            x = obs.to(dev)
+            out, value = self.logits(x).cpu(), self.values(x).cpu()  # sampled on the CPU, from each policy's own
             action = gumbel_argmax(out, self._uniforms((E, self.task.n_actions)))
             logp = torch.log_softmax(out, -1).gather(-1, action[..., None]).squeeze(-1)
             obs_buf[t], act_buf[t], logp_buf[t], val_buf[t] = obs, action, logp, value
             next_obs, reward, terminated, truncated = self.env.step(action)
             done = terminated | truncated
             if truncated.any():
-                boot_buf[t] = torch.where(truncated, self.values(next_obs), 0.0)
+                boot_buf[t] = torch.where(truncated, self.values(next_obs.to(dev)).cpu(), 0.0)
             rew_buf[t], done_buf[t] = reward, done.float()
             self.running += reward
             ended_sum += (self.running * done).sum(1)
@@ -288,17 +296,18 @@ class BatchedPPO:
             self.running[done] = 0.0
             obs = self.env.reset_done(done)
         self.obs = obs
-        adv, ret = gae(rew_buf, val_buf, done_buf, boot_buf, self.values(obs), gamma=c.gamma, gae_lambda=c.gae_lambda)
+        adv, ret = gae(rew_buf, val_buf, done_buf, boot_buf, self.values(obs.to(dev)).cpu(), gamma=c.gamma,
+                       gae_lambda=c.gae_lambda)
         self.curves.append(torch.where(ended_n > 0, ended_sum / ended_n.clamp(min=1), float("nan")))
 
         def flat(x: torch.Tensor) -> torch.Tensor:  # [T, P, E, ...] -> [P, T * E, ...], row t * E + e
-            return x.transpose(0, 1).reshape(P, T * E, *x.shape[3:])
+            return x.transpose(0, 1).reshape(P, T * E, *x.shape[3:]).to(dev)
 
         return flat(obs_buf), flat(act_buf), flat(logp_buf), flat(adv), flat(ret)
 
     def _update(self, obs, actions, old_logp, adv, ret, idx: torch.Tensor) -> None:
         c = self.c
-        rows = torch.arange(self.P)[:, None]
+        rows = torch.arange(self.P, device=self.device)[:, None]
         o, a = obs[rows, idx], actions[rows, idx]
         logp_all = torch.log_softmax(self.logits(o), -1)
         logp = logp_all.gather(-1, a[..., None]).squeeze(-1)
@@ -319,7 +328,7 @@ class BatchedPPO:
         """``clip_grad_norm_`` per policy over its own weights and critic (as one PPORun clips its own)."""
         # c_norms [P, 6]; every weight has its gradient here (after backward), hence the ignores
         c_norms = torch.stack([p.grad.flatten(1).norm(dim=1) for p in self.critic], dim=1)  # type: ignore[union-attr]
-        coef = torch.empty(self.P)
+        coef = torch.empty(self.P, device=self.device)
         for g in self.groups:
             own = torch.stack([p.grad.flatten(1).norm(dim=1) for p in g.params], dim=1)  # type: ignore[union-attr]
             norms = torch.cat([own, c_norms[g.rows]], dim=1)
@@ -335,18 +344,18 @@ class BatchedPPO:
         obs, actions, logp, adv, ret = self._rollout()
         n = obs.shape[1]
         for _ in range(c.policy_epochs):
-            perm = torch.stack([torch.randperm(n, generator=g) for g in self.gens])
+            perm = torch.stack([torch.randperm(n, generator=g) for g in self.gens]).to(self.device)
             for lo in range(0, n, c.minibatch):
                 self._update(obs, actions, logp, adv, ret, perm[:, lo : lo + c.minibatch])
         self.epoch += 1
 
     # ------------------------------------------------------------------ results
     def policy_params(self, row: int) -> Params:
-        """Policy ``row``'s weights (``MLPStack`` layout, a batch of one)."""
+        """Policy ``row``'s weights (``MLPStack`` layout, a batch of one), on the CPU."""
         for g in self.groups:
             if g.rows.start <= row < g.rows.stop:
                 i = row - g.rows.start
-                return tuple(p[i : i + 1].detach().clone() for p in g.params)
+                return tuple(p[i : i + 1].detach().cpu().clone() for p in g.params)
         raise IndexError(row)
 
     @torch.no_grad()
@@ -360,22 +369,27 @@ class BatchedPPO:
         def sample(logits: torch.Tensor, _generator) -> torch.Tensor:
             return gumbel_argmax(logits, torch.stack([torch.rand(logits.shape[1:], generator=g) for g in gens]))
 
+        def logits(obs: torch.Tensor) -> torch.Tensor:  # the env and the sampling on the CPU, the policies on device
+            return self.logits(obs.to(self.device)).cpu()
+
         # no shared generator: the env and ``sample`` draw from each row's own
-        return run_episodes(self.logits, env, None, sample=sample)  # type: ignore[arg-type]
+        return run_episodes(logits, env, None, sample=sample)  # type: ignore[arg-type]
 
 
 def train_policies(task: Task, members: Sequence[tuple[LearnerSpec, int]], *, env_steps: int,
                    config: PPOConfig | None = None, episodes: int = 20, keep_params: bool = False,
-                   on_epoch: Callable[[int, int], None] | None = None) -> list[PolicyResult]:
+                   on_epoch: Callable[[int, int], None] | None = None,
+                   device: str | torch.device = "cpu") -> list[PolicyResult]:
     """Train ``members`` (spec, seed) for ``env_steps`` environment steps each (rounded up to whole
     rollouts) in one batch, score each over ``episodes`` episodes, and return one result per member in
-    the order given. Runs torch on one thread (see the module docstring); ``on_epoch(done, total)``."""
+    the order given. Runs torch on one thread (see the module docstring); ``on_epoch(done, total)``;
+    ``device`` is where the networks train (see :class:`BatchedPPO`)."""
     config = config or PPOConfig()
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         start = time.perf_counter()
-        run = BatchedPPO(task, members, config)
+        run = BatchedPPO(task, members, config, device=device)
         epochs = config.epochs_for(env_steps)
         for e in range(epochs):
             run.epoch_step()
