@@ -249,3 +249,18 @@ def test_the_atari_ladder_starts_each_level_from_the_level_above(tmp_path):
     assert below.card.meta["provenance"]["initialised_from"] == str(tmp_path / "pong-l4" / "dataset")
     bad = run_cli("distill", "atari", "--game", "Pong", "--ladder", "3..4", "--out", str(tmp_path / "x"), check=False)
     assert bad.returncode == 2 and "from the top down" in bad.stderr
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["distill", "cartpole", "--executor", "ray"], "place several runs"),
+    (["rl", "cartpole", "--workers", "2"], "place several runs"),
+    (["distill", "cartpole", "--seeds", "0..x"], "--seeds must be integers"),
+    (["distill", "cartpole", "--seeds", "1,1"], "distinct non-negative"),
+    (["distill", "atari", "--ladder", "4..0", "--seeds", "0,1"], "one or the other"),
+    (["eval", "cartpole-2d-k3", "--ray-address", "auto", "--executor", "local"], "--ray-address is for --executor ray"),
+])
+def test_bad_scale_out_flags_get_one_line_and_exit_code_2(argv, message, tmp_path):
+    proc = run_cli(*argv, "--out" if argv[0] != "eval" else "--no-progress",
+                   *([str(tmp_path / "run")] if argv[0] != "eval" else []), check=False)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert len(proc.stderr.strip().splitlines()) == 1 and message in proc.stderr, proc.stderr

@@ -65,12 +65,12 @@ def run_distill(args: argparse.Namespace) -> int:
     from distillhub.distill.settings import PPMOSettings, settings_from_args
 
     settings = settings_from_args(PPMOSettings, args, family=args.family)
+    _check_many(args)  # bad --seeds/--ladder before a run builds its environments
     run = PPMORun(settings, args.out or "runs/placeholder")
     if not args.out:
         run.out = Path("runs") / run.name
     if args.seeds or getattr(args, "ladder", None):
         return _many("ppmo", settings, run.out, args)
-    _one_run_here(args)
     ds = run.run(resume=args.resume, progress=not args.no_progress)
     r = ds.card.meta["results"][-1]
     print(f"{ds.name}: {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± {r['std']:.1f} "
@@ -83,16 +83,31 @@ def run_rl(args: argparse.Namespace) -> int:
     from distillhub.distill.settings import PPOSettings, settings_from_args
 
     settings = settings_from_args(PPOSettings, args, family=args.family)
+    _check_many(args)
     run = PPORun(settings, "runs/placeholder")
     run.out = Path(args.out) if args.out else Path("runs") / f"ppo-{run.task.name}"
     if args.seeds:
         return _many("ppo", settings, run.out, args)
-    _one_run_here(args)
     res = run.run(resume=args.resume, progress=not args.no_progress)
     where = run.task.label
     print(f"PPO {where} after {run.epoch} epochs: {res['mean']:.1f} ± {res['std']:.1f} "
           f"({res['n_learners']} x {res['n_episodes']} episodes, sampled actions); run folder {run.out}")
     return 0
+
+
+def _check_many(args: argparse.Namespace) -> None:
+    from distillhub.distill import multirun
+    from distillhub.errors import DistillhubError
+
+    ladder = getattr(args, "ladder", None)
+    if ladder and args.seeds:
+        raise DistillhubError("--ladder and --seeds are one or the other: run a ladder per seed with --seed")
+    if ladder:
+        multirun.parse_levels(ladder)
+    elif args.seeds:
+        multirun.parse_seeds(args.seeds)
+    else:
+        _one_run_here(args)
 
 
 def _one_run_here(args: argparse.Namespace) -> None:
@@ -106,11 +121,8 @@ def _one_run_here(args: argparse.Namespace) -> None:
 def _many(algorithm: str, settings, base: Path, args: argparse.Namespace) -> int:
     """``--seeds`` or ``--ladder``: the runs as jobs of the executor, one line per run and one over them."""
     from distillhub.distill import multirun
-    from distillhub.errors import DistillhubError
 
     ladder = getattr(args, "ladder", None)
-    if ladder and args.seeds:
-        raise DistillhubError("--ladder and --seeds are one or the other: run a ladder per seed with --seed")
     gpus = 1.0 if str(getattr(settings, "device", "cpu")).startswith("cuda") else 0.0
     if ladder:
         jobs = multirun.ladder_jobs(settings, multirun.parse_levels(ladder), lambda lv: base.with_name(f"{base.name}-l{lv}"),
