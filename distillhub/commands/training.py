@@ -123,7 +123,9 @@ def _many(algorithm: str, settings, base: Path, args: argparse.Namespace) -> int
     from distillhub.distill import multirun
 
     ladder = getattr(args, "ladder", None)
-    gpus = 1.0 if str(getattr(settings, "device", "cpu")).startswith("cuda") else 0.0
+    from distillhub.limits import check_device
+
+    gpus = 1.0 if check_device(settings.device).type == "cuda" else 0.0  # `auto` too, where it picks CUDA
     if ladder:
         jobs = multirun.ladder_jobs(settings, multirun.parse_levels(ladder), lambda lv: base.with_name(f"{base.name}-l{lv}"),
                                     num_gpus=gpus)

@@ -33,6 +33,7 @@ from distillhub.errors import InvalidSettingsError
 from distillhub.executors.base import Executor
 from distillhub.fidelity.ppo import PPOConfig, check_trainable, shape_key, train_policies
 from distillhub.learners.spec import LearnerSpec
+from distillhub.limits import check_device
 
 __all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "ground_truth"]
 
@@ -45,11 +46,17 @@ def cache_dir(task: Task) -> Path:
     return cache_root() / "groundtruth" / task.name
 
 
-def cache_key(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, config: PPOConfig, episodes: int) -> dict[str, Any]:
-    """Everything a cached result depends on (``env_steps`` as trained: whole rollouts)."""
-    return {"protocol": GT_PROTOCOL, "task": task.name, "env_id": task.env_id, "env_kwargs": dict(task.env_kwargs),
-            "spec": str(spec), "seed": int(seed), "env_steps": config.epochs_for(env_steps) * config.rollout_steps,
-            "ppo": config.to_dict(), "episodes": int(episodes)}
+def cache_key(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, config: PPOConfig, episodes: int,
+              device: str = "cpu") -> dict[str, Any]:
+    """Everything a cached result depends on (``env_steps`` as trained: whole rollouts). A non-CPU device is
+    part of the key (its float arithmetic differs in the last bits); CPU keys are what they always were."""
+    key = {"protocol": GT_PROTOCOL, "task": task.name, "env_id": task.env_id, "env_kwargs": dict(task.env_kwargs),
+           "spec": str(spec), "seed": int(seed), "env_steps": config.epochs_for(env_steps) * config.rollout_steps,
+           "ppo": config.to_dict(), "episodes": int(episodes)}
+    kind = check_device(device).type
+    if kind != "cpu":
+        key["device"] = kind
+    return key
 
 
 def _path(task: Task, key: dict[str, Any]) -> Path:
@@ -104,13 +111,13 @@ def _chunks(task: Task, members: list[tuple[LearnerSpec, int]], chunk: int) -> l
 
 
 def _train_chunk(task_dict: dict, members: list[tuple[str, int]], env_steps: int, config: dict, episodes: int,
-                 report=None) -> list[dict]:
+                 device: str = "cpu", report=None) -> list[dict]:
     """An executor's job: one chunk, trained and scored (plain data in and out)."""
     task = task_from_dict(task_dict)
     on_epoch = None if report is None else (lambda e, total: report(f"rollout {e}/{total}"))
     cfg = PPOConfig(**config)
     results = train_policies(task, [(LearnerSpec.parse(s), seed) for s, seed in members], env_steps=env_steps,
-                             config=cfg, episodes=episodes, on_epoch=on_epoch)
+                             config=cfg, episodes=episodes, on_epoch=on_epoch, device=device)
     return [{"spec": str(r.spec), "seed": r.seed, "score": r.score, "returns": r.returns,
              "train_returns": r.train_returns, "env_steps": r.env_steps, "seconds": r.seconds} for r in results]
 
@@ -128,6 +135,7 @@ def ground_truth(
     cache: bool = True,
     progress: bool = False,
     executor: str | Executor | None = None,
+    device: str = "cpu",
 ) -> pd.DataFrame:
     """Each architecture of ``specs`` trained by PPO on ``task`` for ``env_steps`` environment steps
     with each seed of ``seeds`` (an int ``n`` means seeds ``0..n-1``), then scored over ``episodes``
@@ -149,7 +157,8 @@ def ground_truth(
     found: dict[tuple[str, int], dict[str, Any]] = {}
     keys = {}
     for spec, seed in wanted:
-        key = keys[(str(spec), seed)] = cache_key(task, spec, seed, env_steps=env_steps, config=config, episodes=episodes)
+        key = keys[(str(spec), seed)] = cache_key(task, spec, seed, env_steps=env_steps, config=config, episodes=episodes,
+                                                  device=device)
         entry = _read(_path(task, key), key) if cache else None
         if entry is not None:
             found[(str(spec), seed)] = {**entry, "cached": True}
@@ -168,9 +177,10 @@ def ground_truth(
         from distillhub.executors import Job, get_executor
 
         runner = get_executor(executor if executor is not None else "local", workers=jobs if executor is None else None)
+        gpus = 1.0 if check_device(device).type == "cuda" else 0.0
         work = [Job(_train_chunk, (task.to_dict(), [(str(s), seed) for s, seed in c], env_steps, config.to_dict(), episodes),
-                    label=f"chunk {i + 1}/{len(chunks)} ({len(c)} policies)", report="report")
-                for i, c in enumerate(chunks)]
+                    {"device": str(device)}, label=f"chunk {i + 1}/{len(chunks)} ({len(c)} policies)", report="report",
+                    num_gpus=gpus) for i, c in enumerate(chunks)]
         runner.run(work, desc=f"PPO ground truth ({task.name})", unit="chunk", progress=progress,
                    on_done=lambda i, rows: store(rows))  # each chunk cached as it lands: an interruption keeps it
     rows = []

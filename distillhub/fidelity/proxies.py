@@ -31,14 +31,14 @@ __all__ = ["one_step_scores", "random_dataset", "synflow"]
 
 def one_step_scores(dataset: Dataset, specs: Sequence[LearnerSpec], *, n_learners: int = 20, n_episodes: int = 10,
                     seed: int = 0, progress: bool = False, desc: str = "one-step scores",
-                    executor: str | Executor | None = None) -> list[float]:
+                    executor: str | Executor | None = None, device: str = "cpu") -> list[float]:
     """The mean score of ``n_learners`` learners of each architecture, trained one step on ``dataset``,
     over ``n_episodes`` episodes each: one evaluator cell per architecture, with ``seed``, run by
     ``executor`` (default: here)."""
     from distillhub.evaluate.tables import run_cells
 
-    plans = [plan_cell(dataset, get_distribution(str(spec)), n_learners=n_learners, n_episodes=n_episodes, seed=seed)
-             for spec in specs]
+    plans = [plan_cell(dataset, get_distribution(str(spec)), n_learners=n_learners, n_episodes=n_episodes, seed=seed,
+                       device=device) for spec in specs]
     return [float(cell.scores.mean()) for cell in run_cells(plans, executor, progress=progress, desc=desc)]
 
 

@@ -77,6 +77,9 @@ class FidelitySettings:
     """Worker processes training the PPO ground truth, one torch thread each (2 on a 2-core CPU)."""
     chunk: int = 48
     """Policies per batched PPO run (one environment, one backward pass); results are cached per run."""
+    device: str = "cpu"
+    """Where the ground truth's PPO networks and updates and the one-step cells run (cpu, cuda, cuda:N, auto);
+    environments and generators stay on the CPU. A CUDA result is cached apart from the CPU one."""
 
     def __post_init__(self) -> None:
         positive = ("n_archs", "ppo_steps", "seeds", "gt_episodes", "learners", "episodes", "jobs", "chunk")
@@ -198,6 +201,9 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
     ppo = ppo or PPOConfig()
     if executor is not None:
         executor = get_executor(executor)  # one Ray connection for the ground truth and the cells
+    from distillhub.limits import check_device
+
+    check_device(settings.device)  # `cuda` without CUDA: one line, before anything runs
     space = load_space(settings.space)  # a bad space fails before any dataset is loaded
     ds = _dataset(dataset)
     task = ds.task
@@ -211,18 +217,19 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
     t0 = time.perf_counter()
     gt = ground_truth(task, specs, seeds=settings.seeds, env_steps=settings.ppo_steps, config=ppo,
                       episodes=settings.gt_episodes, jobs=settings.jobs, chunk=settings.chunk, progress=progress,
-                      executor=executor)
+                      executor=executor, device=settings.device)
     seconds["ground_truth"] = time.perf_counter() - t0
     per_seed = gt.pivot(index="spec", columns="seed", values="score").loc[[str(s) for s in specs]]
 
     t0 = time.perf_counter()
     one = one_step_scores(ds, specs, n_learners=settings.learners, n_episodes=settings.episodes, seed=settings.seed,
-                          progress=progress, desc=f"one-step scores ({ds.name})", executor=executor)
+                          progress=progress, desc=f"one-step scores ({ds.name})", executor=executor,
+                          device=settings.device)
     seconds["one_step"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     rnd = one_step_scores(random_dataset(ds, seed=settings.seed), specs, n_learners=settings.learners,
                           n_episodes=settings.episodes, seed=settings.seed, progress=progress,
-                          desc="one-step scores (random dataset)", executor=executor)
+                          desc="one-step scores (random dataset)", executor=executor, device=settings.device)
     seconds["random_data"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     syn = [synflow(s, task, seed=settings.seed) for s in specs]
