@@ -20,7 +20,7 @@ n_episodes: 5
 seed: 0
 notes:
   - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), one decimal here (exact in the CSV/JSON)."
-  - "distillhub's distillation exists for Reacher-v4 (20 min), InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), Hopper-v4 (94 min, 7,853 meta-epochs) and HalfCheetah-v4 (76 min, 10,100 meta-epochs), RL (PPO) for Reacher-v4: each one run on this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet."
+  - "distillhub's distillation exists for Reacher-v4 (20 min), InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), Hopper-v4 (94 min, 7,853 meta-epochs) and HalfCheetah-v4 (76 min, 10,100 meta-epochs), RL (PPO) for Reacher-v4 (20 min) and InvertedDoublePendulum-v4 (39 min, 4,231 epochs: the same training time as its distillation): each one run on this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet."
   - "The authors' datasets ship no observation statistics: their cells estimate them by a 1000-step warm-up with a running normaliser, then frozen. The learners' own fixed point (--obs-norm fixed-point) is compared with it in eval/results/mujoco_fixed_point.md: better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d, so the warm-up stays here; neither reaches the paper on more than one environment."
   - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std for that column."
 rows:
@@ -65,6 +65,7 @@ rows:
     cells:
       Random: {random: inverteddoublependulum}
       Random (paper): {paper: {mean: 57, std: 16}}
+      RL (PPO): {run: distillation/ppo-inverteddoublependulum-v4}
       RL (PPO) (paper): {paper: {mean: 7553, std: 1036}}
       Full distillation (distillhub): {dataset: distillhub/inverteddoublependulum-k64}
       Full distillation (authors'): {dataset: rl2sl/inverteddoublependulum-k64, obs_norm: warmup}
