@@ -4,7 +4,7 @@
 # episode on the card's gymnasium pipeline, raw score); the random agent is evaluated here. The
 # "epochs to convergence" rows are read from the runs' curves.
 kind: comparison
-title: "Table 2: Atari encoder rollback distilled on a 2-core CPU (one core per run; mean ± std across 16 learners x 1 episode)"
+title: "Table 2: Atari encoder rollback distilled on a 2-core CPU (one core per run; mean ± std across learners x 1 episode: 16 learners, 8 for the inner-lr-3 runs, see the notes)"
 columns: [random agent, RL, l=4, l=3, l=2, l=1, full]
 convergence: true
 n_learners: 16
@@ -15,10 +15,18 @@ rows:
     cells:
       random agent: {random: spaceinvaders}
       l=4: {run: distillation/spaceinvaders-k4-l4}
+  - label: Space Invaders (k = 10, inner lr 3)
+    cells:
+      random agent: {random: spaceinvaders}
+      l=4: {run: distillation/spaceinvaders-k10-l4-lr3}
   - label: Centipede (k = 10)
     cells:
       random agent: {random: centipede}
       l=4: {run: distillation/centipede-k10-l4}
+  - label: Centipede (k = 10, inner lr 3)
+    cells:
+      random agent: {random: centipede}
+      l=4: {run: distillation/centipede-k10-l4-lr3}
   - label: Pong (k = 4), earlier pipeline
     cells:
       RL: {run: distillation/atari-ppo-pong}
@@ -29,6 +37,8 @@ rows:
       full: {run: distillation/atari-pong-k4}
 notes:
   - "Space Invaders and Centipede: one PPMO run each at encoder level 4 with distillhub's current Atari training (continuing episodes on the gymnasium pipeline, rewards clipped to [-1, 1] for training, bfloat16 autocast, the encoder critic; 8 envs x 128 steps a rollout, 4 epochs of 4 minibatches), with the training time in each run's run.json: Space Invaders 85 minutes (917 meta-epochs, 0.94 million agent steps), Centipede 27 minutes (304 meta-epochs; stopped early, flat, to free the core for InvertedDoublePendulum), each on one core of a shared 2-core machine; the paper trained for hours on an A100. The card's dataset is the best periodic evaluation (8 learners x 1 episode capped at 4,000 steps, ale-vector in bfloat16), scored afresh with 16 x 1 full episodes."
+  - "Space Invaders (k = 10, inner lr 3): 83 minutes (1,062 meta-epochs), best periodic evaluation at meta-epoch 200; run.json's 8 x 1: 353.1 ± 128.6, `distillhub eval` with 16 x 1: 280.3 ± 94.8 (95% CI 242-337; the target 350 is not reached, the random agent 166.9 ± 133.7). Its periodic scores stayed between 180 and 400 after meta-epoch 100."
+  - "Centipede (k = 10, inner lr 3): the same training with an initial inner lr of 3, 83 minutes (1,028 meta-epochs, 1.05 million agent steps) on one core of the machine while other work shared it; its dataset is the best periodic evaluation (meta-epoch 700). Its run.json scores it with 8 learners x 1 episode (2,543 ± 1,547); `distillhub eval` with 16 x 1: 2,789 ± 1,696 (95% CI 2,114-3,848; the random agent 1,853 ± 995). Why 3: at inner lr 0.15 the outer updates hardly moved the policy (approx KL 0.001 per update, entropy 2.85 of 2.89 for 300 meta-epochs); probes of 6 meta-epochs put lr 3 in PPO's usual range (KL 0.005-0.02, clip fraction 0.2-0.3) and lr 30 into collapse. The entropy stayed near uniform for 380 meta-epochs, then fell to 1.2-2.2 as the return rose."
   - "Centipede ran with an initial inner lr of 0.15 instead of 0.02: the inner step's MSE is a mean over k x A label entries, so with k = 10 and 18 actions the same lr moves the logits 7.5x less than with Space Invaders' k = 4 and 6 actions; at 0.02 a first run stayed at a uniform policy (entropy 2.85 of 2.89) for 160 meta-epochs."
   - "Pong: the earlier ladder (240 s per column, fresh episodes at every rollout, raw rewards, episodes capped at 1,500 steps, 8 learners x 1 episode), kept for the ladder's shape; at that budget nothing had learned Pong."
   - "Epochs to convergence: the first (meta-)epoch whose periodic evaluation reached 90% of the way from the run's first evaluation to its best."

@@ -7,6 +7,8 @@ title: "Table 3: cost on this machine (Space Invaders and Centipede l = 4, the P
 runs:
   - {label: "Space Invaders PPMO l=4", run: distillation/spaceinvaders-k4-l4}
   - {label: "Centipede PPMO l=4", run: distillation/centipede-k10-l4}
+  - {label: "Centipede PPMO l=4, inner lr 3", run: distillation/centipede-k10-l4-lr3}
+  - {label: "Space Invaders PPMO l=4, k=10, inner lr 3", run: distillation/spaceinvaders-k10-l4-lr3}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
   - {label: "Pong PPMO l=3", run: distillation/atari-pong-k4-l3}
