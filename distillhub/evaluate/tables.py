@@ -377,7 +377,7 @@ def _run_summary(exp: Experiment, ref: str) -> dict[str, Any]:
 def _runs_row(exp: Experiment, refs: str | list[str], where: str) -> dict[str, Any]:
     """A ``runs:`` cell: several runs (a list of folders, or one glob such as ``distillation/hopper-k64-s*``),
     as the paper reports its Table 4: the mean and standard deviation over runs of each run's final mean."""
-    import statistics
+    from distillhub.distill.multirun import summarise
 
     if isinstance(refs, str):
         base = exp.path.parent
@@ -389,8 +389,8 @@ def _runs_row(exp: Experiment, refs: str | list[str], where: str) -> dict[str, A
     summaries = [_run_summary(exp, f) for f in folders]
     means = [float(sm["result"]["mean"]) for sm in summaries]
     first = summaries[0]["result"]
-    return {"mean": statistics.fmean(means), "std": statistics.stdev(means) if len(means) > 1 else 0.0,
-            "n_learners": first.get("n_learners"), "n_episodes": first.get("n_episodes"),
+    agg = summarise(summaries)
+    return {"mean": agg["mean"], "std": agg["std"], "n_learners": first.get("n_learners"), "n_episodes": first.get("n_episodes"),
             "seconds": sum(sm["seconds"] for sm in summaries),
             "note": f"mean ± std over {len(means)} {summaries[0]['algorithm']} runs of their final means "
                     f"({', '.join(f'{m:.1f}' for m in means)})"}
