@@ -4,6 +4,12 @@ overhead per task, on this machine.
     python benchmarks/bench_scale.py                      # Atari chunk + Table 1 subset + overhead
     python benchmarks/bench_scale.py --atari-steps 300    # shorter Atari episodes
     python benchmarks/bench_scale.py --tiny               # seconds, for CI (cart-pole only)
+    python benchmarks/bench_scale.py --no-ray             # the local executor's rows only
+
+Local rows: ``in process`` (one thread, ``--workers 1``); ``2 threads`` (the evaluator before issue 13:
+one process on every core's thread, so its scores may differ in the last bits on MuJoCo); ``auto`` (the
+command line's default: this process and a helper process per other core), cold (its first run in a
+process, helper start included, as every ``distillhub eval`` is) and warm (the helpers kept).
 
 The Atari workload is one cell of the authors' Centipede set (``rl2sl/centipede-k10``; needs
 ``DISTILLHUB_MIRROR``) or any Atari dataset given with ``--atari``: ``--chunks`` chunks of 2 learners x
@@ -52,8 +58,8 @@ def main() -> None:
     ap.add_argument("--chunks", type=int, default=8, help="chunks (of 2 learners) in the Atari workload")
     ap.add_argument("--tasks", type=int, default=200, help="empty Ray tasks for the overhead measurement")
     ap.add_argument("--tiny", action="store_true", help="cart-pole only, tiny cells (CI)")
+    ap.add_argument("--no-ray", action="store_true", help="time the local executor only")
     args = ap.parse_args()
-    import ray
 
     from distillhub.errors import DistillhubError
     from distillhub.executors import LocalExecutor, get_executor
@@ -68,14 +74,39 @@ def main() -> None:
             workloads.remove(w)
     rows = []
     reference = {}
+    import torch
+
+    from distillhub.evaluate import core
+    from distillhub.executors.local import usable_cores
+
     for w in workloads:
+        n = sum(p.n_chunks for p in plans[w])
         seconds, scores = _time(plans[w], LocalExecutor())
         reference[w] = scores
-        n = sum(p.n_chunks for p in plans[w])
-        rows.append({"workload": w, "executor": "local (in process)", "chunks": n, "seconds": seconds,
+        rows.append({"workload": w, "executor": "local, in process (1 thread)", "chunks": n, "seconds": seconds,
                      "chunks/s": n / seconds, "same scores": True})
+        threads, chunk_threads = torch.get_num_threads(), core.CHUNK_THREADS
+        torch.set_num_threads(usable_cores())
+        core.CHUNK_THREADS = 0  # each chunk on the process's threads, as before issue 13
+        try:
+            seconds, scores = _time(plans[w], LocalExecutor())
+        finally:
+            torch.set_num_threads(threads)
+            core.CHUNK_THREADS = chunk_threads
+        rows.append({"workload": w, "executor": f"local, in process ({usable_cores()} threads, before #13)", "chunks": n,
+                     "seconds": seconds, "chunks/s": n / seconds, "same scores": _same(scores, reference[w])})
+        for when in ("cold", "warm"):
+            if when == "cold":
+                from distillhub.executors.local import _discard_pool
+
+                _discard_pool()
+            seconds, scores = _time(plans[w], LocalExecutor(processes="auto"))
+            rows.append({"workload": w, "executor": f"local, auto ({when}: default)", "chunks": n, "seconds": seconds,
+                         "chunks/s": n / seconds, "same scores": _same(scores, reference[w])})
     overhead = {}
-    for workers in (1, 2):
+    for workers in () if args.no_ray else (1, 2):
+        import ray
+
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
         try:
             ex = get_executor("ray")
@@ -84,8 +115,7 @@ def main() -> None:
                 seconds, scores = _time(plans[w], ex)
                 n = sum(p.n_chunks for p in plans[w])
                 rows.append({"workload": w, "executor": f"ray, {workers} worker(s)", "chunks": n, "seconds": seconds,
-                             "chunks/s": n / seconds, "same scores": bool(np.array_equal(scores, reference[w],
-                                                                                         equal_nan=True))})
+                             "chunks/s": n / seconds, "same scores": _same(scores, reference[w])})
             start = time.perf_counter()
             ex.run([_job(i) for i in range(args.tasks)])
             overhead[workers] = (time.perf_counter() - start) / args.tasks * 1000
@@ -93,11 +123,18 @@ def main() -> None:
             ray.shutdown()
     df = pd.DataFrame(rows)
     for w in workloads:
-        base = df[(df.workload == w) & (df.executor == "ray, 1 worker(s)")]["chunks/s"].iloc[0]
-        df.loc[df.workload == w, "vs ray 1 worker"] = df[df.workload == w]["chunks/s"] / base
+        if not args.no_ray:
+            base = df[(df.workload == w) & (df.executor == "ray, 1 worker(s)")]["chunks/s"].iloc[0]
+            df.loc[df.workload == w, "vs ray 1 worker"] = df[df.workload == w]["chunks/s"] / base
+        before = df[(df.workload == w) & df.executor.str.contains("before")]["chunks/s"].iloc[0]
+        df.loc[df.workload == w, "vs before #13"] = df[df.workload == w]["chunks/s"] / before
     print(df.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
     for workers, ms in overhead.items():
         print(f"Ray overhead: {ms:.1f} ms per empty task ({args.tasks} tasks, {workers} worker(s))")
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.array_equal(a, b, equal_nan=True))
 
 
 def _job(i: int):

@@ -106,6 +106,82 @@ def test_chunks_are_independent_of_each_other_and_of_the_order_they_run_in(cartp
     np.testing.assert_array_equal(in_workers.scores, whole.scores)
 
 
+def _die_in_a_helper(marker: str, x: int, wait: bool) -> int:
+    """Kills the helper process it runs in, once (``marker`` records that it did); in the main process, x**2,
+    the first time only once a helper has died (``wait``), so that a helper surely takes a job."""
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None and not os.path.exists(marker):
+        Path(marker).write_text("killed")
+        os.kill(os.getpid(), signal.SIGKILL)
+    deadline = time.monotonic() + 120
+    while wait and not os.path.exists(marker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return x * x
+
+
+def _fail(x: int) -> int:
+    raise DistillhubError(f"job {x} refused")
+
+
+def test_auto_shares_the_jobs_with_helper_processes_and_gets_the_same_bits(cartpole):
+    """``processes="auto"`` (the command line's default): this process and a helper process take chunks
+    from one queue; every chunk runs on one thread wherever it runs, so the cells are the in-process cells
+    bit for bit, cart-pole and MuJoCo (whose cells are one chunk each) alike, and again when the kept helpers serve a second run."""
+    from distillhub.evaluate.tables import run_cells
+    from distillhub.executors.local import _HELPERS, usable_cores
+
+    reacher = load("reacher-k64")
+    plans = [plan_cell(cartpole, "lambda", n_learners=12, n_episodes=2, seed=3, max_envs=4),
+             plan_cell(cartpole, "xe", n_learners=6, n_episodes=2, seed=3, max_envs=4),
+             plan_cell(reacher, "lambda", n_learners=4, n_episodes=2, seed=1),  # MuJoCo cells are one chunk each
+             plan_cell(reacher, "lambda", n_learners=4, n_episodes=2, seed=2)]
+    assert sum(p.n_chunks for p in plans) == 11
+    here = run_cells(plans, LocalExecutor())
+    shared = run_cells(plans, LocalExecutor(processes="auto"))
+    pool = _HELPERS.get("pool")
+    again = run_cells(plans, LocalExecutor(processes="auto"))
+    for a, b, c in zip(here, shared, again, strict=True):
+        np.testing.assert_array_equal(a.scores, b.scores)
+        np.testing.assert_array_equal(a.scores, c.scores)
+    if usable_cores() > 1:
+        assert pool is not None and _HELPERS.get("pool") is pool  # started once, kept for the second run
+
+
+def test_auto_redoes_the_job_of_a_helper_that_died_here(tmp_path):
+    from distillhub.executors.local import usable_cores
+
+    marker, helpers = tmp_path / "killed", usable_cores() > 1
+    jobs = [Job(_die_in_a_helper, (str(marker), x, helpers)) for x in range(12)]
+    seen = []
+    assert LocalExecutor(processes="auto").run(jobs, on_done=lambda i, r: seen.append(i)) == [x * x for x in range(12)]
+    assert sorted(seen) == list(range(12))
+    if helpers:
+        assert marker.read_text() == "killed"  # a helper did die, and its job was done here instead
+    assert LocalExecutor(processes="auto").run([Job(_square_plus, (x,)) for x in range(4)]) == [0, 1, 4, 9]
+
+
+def test_auto_raises_a_jobs_own_error_and_runs_dependent_jobs_in_order():
+    with pytest.raises(DistillhubError, match="job 2 refused"):
+        LocalExecutor(processes="auto").run([Job(_square_plus, (1,)), Job(_square_plus, (2,)), Job(_fail, (2,))])
+    jobs = [Job(_square_plus, (3,)), Job(_add, (10,), needs=(0,))]
+    assert LocalExecutor(processes="auto").run(jobs) == [9, 19]
+    with pytest.raises(ValueError, match="positive integer or 'auto'"):
+        LocalExecutor(processes=0)
+
+
+def test_the_commands_evaluate_on_auto_and_workers_1_means_this_process_only():
+    import argparse
+
+    from distillhub.commands.base import executor_from
+
+    plain = argparse.Namespace(executor=None, ray_address=None, workers=None)
+    assert executor_from(plain, auto=True).processes == "auto"
+    assert executor_from(plain) is None  # distill/rl seeds: one by one here unless --workers says otherwise
+    assert executor_from(argparse.Namespace(executor="local", ray_address=None, workers=None), auto=True).processes == "auto"
+    assert executor_from(argparse.Namespace(executor=None, ray_address=None, workers=1), auto=True).processes == 1
+
+
 def test_without_ray_one_line_says_how_to_install_it():
     script = textwrap.dedent("""
         import importlib.abc, sys

@@ -116,3 +116,50 @@ def test_committed_definitions_load(name):
     if exp.kind == "comparison":
         sources = {k for r in exp.rows for c in r["cells"].values() for k in c if k in ("random", "dataset", "run", "paper")}
         assert sources and all(set(r["cells"]) <= set(exp.columns) for r in exp.rows)
+
+
+def test_reuse_copies_the_cells_whose_definition_is_saved_and_evaluates_the_rest(tmp_path, capsys):
+    """``--reuse``: a second run copies every random and dataset cell of the saved NAME.json (same numbers, no
+    evaluation), a changed cell is evaluated again, a row saved before cell keys matches by row, column, size and
+    seed, and --reuse on another kind or without saved results is one line, exit code 2."""
+    from distillhub.cli import main
+    from distillhub.evaluate.tables import write_results
+
+    data = str(ROOT / "distillhub/data/cartpole-2d-k3")
+    _write_run(tmp_path / "runs/ppmo")
+    definition = {"kind": "comparison", "title": "reuse", "columns": ["Random", "Ours", "Run"], "n_learners": 3,
+                  "n_episodes": 2, "seed": 0,
+                  "rows": [{"label": "cp", "cells": {"Random": {"random": "cartpole-2d"}, "Ours": {"dataset": data},
+                                                     "Run": {"run": "runs/ppmo"}}}]}
+    path = _definition(tmp_path, definition)
+    exp = load_experiment(path)
+    first, wide = run_experiment(exp)
+    assert first["cell_key"].notna().sum() == 2  # the random and the dataset cell carry their key
+    write_results(exp, first, wide, tmp_path / "results")
+    saved = tmp_path / "results" / "exp.json"
+    again, _ = run_experiment(exp, reuse=saved)
+    assert again.attrs["reused"] == (2, 2)
+    assert list(again["mean"]) == pytest.approx(list(first["mean"]), abs=1e-9)  # the JSON keeps 10 decimals
+    assert list(again["seconds"]) == pytest.approx(list(first["seconds"]), abs=1e-3)
+    assert all("reused" in n for n in again["note"][again["cell_key"].notna()])
+    # another distribution for the dataset cell: that cell is evaluated again, the random one copied
+    definition["rows"][0]["cells"]["Ours"] = {"dataset": data, "distribution": "xe"}
+    changed, _ = run_experiment(load_experiment(_definition(tmp_path, definition)), reuse=saved)
+    assert changed.attrs["reused"] == (1, 2)
+    ours = changed.set_index("distribution").loc["Ours"]
+    assert "reused" not in ours["note"] and ours["mean"] != first.set_index("distribution").loc["Ours", "mean"]
+    # rows saved before keys were recorded: matched by row, column, size and seed; another seed is not
+    rows = json.loads(saved.read_text())
+    saved.write_text(json.dumps([{k: v for k, v in r.items() if k != "cell_key"} for r in rows]))
+    legacy, _ = run_experiment(exp, reuse=saved)
+    assert legacy.attrs["reused"] == (2, 2) and "saved before cell keys" in legacy["note"].iloc[0]
+    assert run_experiment(exp, reuse=saved, seed=1)[0].attrs["reused"] == (0, 2)
+    # one line and exit code 2: --reuse on another kind, or with no saved results
+    table = tmp_path / "random.yaml"
+    table.write_text(yaml.safe_dump({"kind": "random-agent", "title": "r", "tasks": ["cartpole-2d"]}))
+    path = _definition(tmp_path, definition)
+    capsys.readouterr()
+    assert main(["table", str(table), "--reuse", "--results-dir", str(tmp_path / "results"), "--no-progress"]) == 2
+    assert "--reuse copies cells of a comparison table" in capsys.readouterr().err
+    assert main(["table", str(path), "--reuse", "--results-dir", str(tmp_path / "none"), "--no-progress"]) == 2
+    assert "run without --reuse once" in capsys.readouterr().err

@@ -107,7 +107,8 @@ def add_output_args(p: argparse.ArgumentParser) -> None:
     add_memory_arg(p)
 
 
-def add_executor_args(p: argparse.ArgumentParser, what: str = "chunks of learners", *, workers: bool = True) -> None:
+def add_executor_args(p: argparse.ArgumentParser, what: str = "chunks of learners", *, workers: bool = True,
+                      auto: bool = False) -> None:
     """``--executor``, ``--ray-address`` and ``--workers``: where the work runs (see :mod:`distillhub.executors`)."""
     g = p.add_argument_group("where it runs")
     g.add_argument("--executor", choices=["local", "ray"], default=None,
@@ -117,17 +118,21 @@ def add_executor_args(p: argparse.ArgumentParser, what: str = "chunks of learner
                    help="a running Ray cluster to use (auto, or ray://HOST:10001 for Ray Client); implies --executor ray")
     if not workers:
         return
+    local_default = ("this process and one helper process per other free core, each job on one thread, "
+                     "so the numbers do not depend on N or the load" if auto else "one, in this process")
     g.add_argument("--workers", type=positive, metavar="N",
-                   help="local: run N jobs at once in worker processes (default: one, in this process); "
-                   "ray without an address: the local Ray's CPUs (default: all)")
+                   help=f"local: run N jobs at once in worker processes (default: {local_default}; 1: in this "
+                   "process only); ray without an address: the local Ray's CPUs (default: all)")
 
 
-def executor_from(args: argparse.Namespace):
-    """The executor ``--executor``/``--ray-address``/``--workers`` name (None: the default, here)."""
+def executor_from(args: argparse.Namespace, *, auto: bool = False):
+    """The executor ``--executor``/``--ray-address``/``--workers`` name (None: the default, here; with
+    ``auto``, the local executor's ``processes="auto"``: this process and helper processes on idle cores)."""
     name, address, workers = getattr(args, "executor", None), getattr(args, "ray_address", None), getattr(args, "workers", None)
-    if name is None and address is None and workers is None:
-        return None
-    from distillhub.executors import get_executor
+    from distillhub.executors import LocalExecutor, get_executor
+
+    if name in (None, "local") and address is None and workers is None:
+        return LocalExecutor(processes="auto") if auto else None
 
     return get_executor(name, address=address, workers=workers)
 

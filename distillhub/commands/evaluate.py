@@ -67,7 +67,7 @@ def _eval_args(e: Parser) -> None:
                    help="most episodes played at once; learners are trained and played in chunks of "
                    "max-envs / episodes (default: 20000); each chunk after the first has seeds of its own, so "
                    "--max-envs is part of a cell's settings, like --seed")
-    add_executor_args(e)
+    add_executor_args(e, auto=True)
     add_output_args(e)
 
 
@@ -103,7 +103,7 @@ def run_eval(args: argparse.Namespace) -> int:
         return datasets
 
     progress = not args.no_progress
-    executor = executor_from(args)
+    executor = executor_from(args, auto=True)
     wide = None
     if args.arch_grid is not None:  # `--arch-grid ""` is a malformed grid, not "no grid"
         if args.precision != "float32" or args.pipeline != "dataset":
@@ -137,7 +137,11 @@ def _table_args(t: Parser) -> None:
     t.add_argument("--results-dir", metavar="DIR", help="where to write NAME.md/.csv/.json (default: eval/results)")
     t.add_argument("--plot-only", action="store_true",
                    help="only re-draw NAME.png (heatmap or grouped bars) from the saved NAME.csv; evaluates nothing")
-    add_executor_args(t, "cells' chunks (and a fidelity study's ground truth)")
+    t.add_argument("--reuse", action="store_true",
+                   help="comparison tables (eval/table4.yaml): copy each random-agent or dataset cell whose "
+                   "definition, dataset (sha256), size and seed are those of a row of the saved NAME.json instead "
+                   "of evaluating it again, so adding a cell costs that cell only; the .md says how many were copied")
+    add_executor_args(t, "cells' chunks (and a fidelity study's ground truth)", auto=True)
     add_output_args(t)
 
 
@@ -158,7 +162,8 @@ def run_table(args: argparse.Namespace) -> int:
         print(f"wrote {png}" if png else f"{exp.name}: a {exp.kind} table has no picture; its numbers read better")
         return 0
     long, wide = run_experiment(exp, n_learners=args.agents, n_episodes=args.episodes, seed=args.seed,
-                                device=args.device, progress=not args.no_progress, executor=executor_from(args))
+                                device=args.device, progress=not args.no_progress, executor=executor_from(args, auto=True),
+                                reuse=out_dir / f"{exp.name}.json" if args.reuse else None)
     paths = write_results(exp, long, wide, out_dir)
     emit((exp.title + "\n" if args.format == "table" else "") + render(long, wide, args.format), args.output)
     picture = " and .png" if any(p.suffix == ".png" for p in paths) else ""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -302,12 +303,21 @@ def _dataset_ref(exp: Experiment, entry: dict[str, str]) -> Dataset:
 
 def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes: int | None = None,
                    seed: int | None = None, device: str | None = "cpu", progress: bool = False,
-                   executor: str | Executor | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+                   executor: str | Executor | None = None,
+                   reuse: str | Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run a definition; return (long rows, the paper-shaped wide table). ``executor`` runs the cells
-    (see :func:`evaluate_table`) and a fidelity study's ground truth."""
+    (see :func:`evaluate_table`) and a fidelity study's ground truth. ``reuse``: a comparison's saved
+    ``NAME.json``, whose cells of the same definition are copied instead of evaluated (see
+    :func:`saved_cell`)."""
     opts = EvalOptions(n_learners=n_learners or exp.n_learners, n_episodes=n_episodes or exp.n_episodes,
                        seed=exp.seed if seed is None else seed, device=device, obs_norm=exp.obs_norm,
                        random_agent=exp.random_agent)
+    saved = None
+    if reuse is not None:
+        if exp.kind != "comparison":
+            raise DistillhubError(f"--reuse copies cells of a comparison table (such as eval/table4.yaml); {exp.path} "
+                                  f"is a {exp.kind} table: run it without --reuse")
+        saved = _saved_rows(Path(reuse))
     if exp.kind == "table":
         datasets = [_dataset_ref(exp, e) for e in exp.datasets]
         names = [ds.name for ds in datasets]
@@ -324,7 +334,7 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
                                   executor=executor)
         wide = grid_pivot(long)
     elif exp.kind == "comparison":
-        long, wide = _comparison(exp, opts, progress, executor)
+        long, wide = _comparison(exp, opts, progress, executor, saved)
     elif exp.kind == "cost":
         long, wide = _cost(exp)
     elif exp.kind == "fidelity":
@@ -352,6 +362,11 @@ def write_results(exp: Experiment, long: pd.DataFrame, wide: pd.DataFrame, out_d
         header += f"- {n} learners x {m} episodes per cell, seed {seed}, {long['seconds'].sum():.1f} s\n\n"
     else:
         header += "- cell sizes and seeds vary: see the n_learners, n_episodes and seed columns of the CSV/JSON\n\n"
+    if "reused" in long.attrs:
+        n_reused, n_cells = long.attrs["reused"]
+        header = header.rstrip("\n") + (f"\n- {n_reused} of the {n_cells} random-agent and dataset cells were copied from the saved "
+                                        "results (`--reuse`: same definition, dataset, size and seed; their seconds "
+                                        "are those of the run that evaluated them)\n\n")
     texts = {".md": header + render(long, wide, "md") + "\n", ".csv": render(long, wide, "csv"),
              ".json": render(long, wide, "json")}
     if "archs" in long.attrs:  # a fidelity study: every architecture's scores beside the metrics
@@ -406,23 +421,76 @@ def convergence_epoch(evals: list[list[float]], fraction: float = 0.9) -> int | 
     return int(next(e for e, v in evals if v >= target))
 
 
-def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: str | Executor | None = None):
+def _saved_rows(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        raise DistillhubError(f"--reuse: {path} not found (a table's earlier run writes it); run without --reuse once")
+    try:
+        rows = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DistillhubError(f"--reuse: {path} is not a table's JSON ({e}); run without --reuse") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise DistillhubError(f"--reuse: {path} is not a table's JSON (a list of rows); run without --reuse")
+    return rows
+
+
+def cell_key(cell: dict[str, Any], opts: EvalOptions, dataset: Dataset | None) -> str | None:
+    """What a comparison cell's number depends on, hashed: its definition, the cell size, seed and device,
+    and the dataset's content (the card's sha256). ``None`` for a dataset without a sha256 (never reused)."""
+    sha = None
+    if dataset is not None:
+        sha = dataset.card.meta.get("sha256")
+        if not sha:
+            return None
+    what = {"cell": cell, "n_learners": opts.n_learners, "n_episodes": opts.n_episodes, "seed": opts.seed,
+            "device": opts.device or "cpu", "dataset_sha256": sha}
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def saved_cell(saved: list[dict[str, Any]], key: str | None, label: str, col: str, opts: EvalOptions) -> dict | None:
+    """The saved row to copy for a cell, if any: the one with the same :func:`cell_key`; a row saved before
+    keys were recorded matches by row, column, cell size and seed (its note says so)."""
+    if key is None:
+        return None
+    for row in saved:
+        if row.get("cell_key") == key:
+            return {**row, "note": f"{row.get('note') or ''} (reused: same cell in the saved results)".strip()}
+    for row in saved:
+        if ("cell_key" not in row and row.get("dataset") == label and row.get("distribution") == col
+                and row.get("n_learners") == opts.n_learners and row.get("n_episodes") == opts.n_episodes
+                and row.get("seed") == opts.seed):
+            return {**row, "cell_key": key,
+                    "note": f"{row.get('note') or ''} (reused: saved before cell keys; same row, column, size and seed)".strip()}
+    return None
+
+
+def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: str | Executor | None = None,
+                saved: list[dict[str, Any]] | None = None):
     """Rows x columns where each cell is ``random: TASK``, ``dataset: REF`` (evaluated now, with
     ``distribution``, ``obs_norm``, ``max_steps``, ``precision`` and ``pipeline``), ``run: FOLDER``
     (the final result in its run.json), or ``paper: {mean, std, n_learners, n_episodes}`` (a published
-    number, quoted)."""
+    number, quoted). With ``saved`` rows, a random or dataset cell found there (:func:`saved_cell`) is
+    copied, not evaluated; ``long.attrs["reused"]`` counts them."""
     long_rows: list[dict[str, Any] | None] = []
+    keys: dict[int, str | None] = {}
+    reused = 0
     conv: dict[tuple[str, str], int | None] = {}
     cells = [(r["label"], c, r["cells"][c]) for r in exp.rows for c in exp.columns if c in r.get("cells", {})]
     work: list[CellPlan | Job] = []
     evaluated: list[int] = []  # long_rows' indices of the cells that are evaluated now
     for label, col, cell in cells:
         row: dict[str, Any] | None = None
-        if "random" in cell:
+        if "random" in cell or "dataset" in cell:
+            ds = _dataset_ref(exp, {"source": cell["dataset"]}) if "dataset" in cell else None
+            key = keys[len(long_rows)] = cell_key({**cell, "obs_norm": cell.get("obs_norm", exp.obs_norm)}, opts, ds)
+            row = saved_cell(saved, key, label, col, opts) if saved is not None else None
+            reused += row is not None
+        if row is not None:
+            pass
+        elif "random" in cell:
             kwargs = {**opts.replace(max_steps=cell.get("max_steps")).random_kwargs(), "dataset_name": label}
             work.append(Job(evaluate_random, (parse_task(cell["random"]),), kwargs, label=f"{label} / {col}"))
         elif "dataset" in cell:
-            ds = _dataset_ref(exp, {"source": cell["dataset"]})
+            assert ds is not None
             cell_opts = opts.replace(obs_norm=cell.get("obs_norm", exp.obs_norm), max_steps=cell.get("max_steps"),
                                      precision=cell.get("precision", "float32"), pipeline=cell.get("pipeline"))
             work.append(plan_cell(ds, cell.get("distribution", "lambda"), **cell_opts.cell_kwargs()))
@@ -444,8 +512,13 @@ def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: st
         long_rows.append(None if row is None else {**row, "dataset": label, "distribution": col})
     for i, result in zip(evaluated, run_cells(work, executor, progress=progress, desc="cells"), strict=True):
         label, col, _ = cells[i]
-        long_rows[i] = {**result.row(), "dataset": label, "distribution": col}
+        long_rows[i] = {**result.row(), "dataset": label, "distribution": col, "cell_key": keys[i]}
+    for row in long_rows:
+        if row is not None:
+            row.pop("within_paper", None)  # judged again below
     long = pd.DataFrame(long_rows)
+    if saved is not None:
+        long.attrs["reused"] = (reused, len(keys))
     wide = pivot(long, index="dataset", columns="distribution", order=[r["label"] for r in exp.rows])
     wide = wide[[c for c in exp.columns if c in wide.columns]].fillna("—")
     if exp.within:
