@@ -9,11 +9,15 @@ and a naive per-episode loop (one gymnasium env, one learner, step by step) for 
 ``--load N`` starts N processes that spin on a core each (the shared-machine case), times the lambda
 cell with a chunk on one torch thread (what the evaluator does) and on torch's default thread count
 (what it did before), each ``--repeats`` times, and prints both; with ``--load 0`` the quiet case.
+The rows name OpenMP's wait policy: run ``OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_eval.py --load 2``
+to see that the default's loss under load is its threads spinning at barriers (libgomp's default is to
+spin): passive threads sleep instead, and two of them then run about as fast as one beside busy processes.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -71,7 +75,8 @@ def thread_rows(ds, load: int, repeats: int) -> list[dict]:
         for threads, label in ((1, "1 thread (the evaluator)"), (0, f"{default} threads (torch's default, before)")):
             core.CHUNK_THREADS = threads
             times = [evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0).seconds for _ in range(repeats)]
-            rows.append({"what": f"cell 100x100 lambda, {label}, {load} busy processes",
+            policy = os.environ.get("OMP_WAIT_POLICY", "default")
+            rows.append({"what": f"cell 100x100 lambda, {label}, OMP_WAIT_POLICY {policy}, {load} busy processes",
                          "seconds": f"{min(times):.2f}-{max(times):.2f}", "mean score": None})
     finally:
         core.CHUNK_THREADS = 1

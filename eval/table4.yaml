@@ -10,11 +10,12 @@
 kind: comparison
 title: "Table 4: MuJoCo -v4, mean ± std (Random, RL = PPO, Full distillation = PPMO datasets, lambda learners): the paper's numbers beside this project's"
 mirror: ../../shared/reference/rl-to-sl-2025
-columns: [Random, Random (paper), RL (PPO), RL (PPO) (paper), Full distillation (distillhub), Full distillation (authors'), Full distillation (paper)]
+columns: [Random, Random (paper), RL (PPO), RL (PPO) (paper), Full distillation (distillhub), Full distillation (authors'), "Full distillation (authors', fixed point)", Full distillation (paper)]
 within:
   - {column: Random, paper: Random (paper), label: "Random within paper ± 2 std"}
   - {column: Full distillation (distillhub), paper: Full distillation (paper), label: "distillhub within paper ± 2 std"}
   - {column: Full distillation (authors'), paper: Full distillation (paper), label: "authors' within paper ± 2 std"}
+  - {column: "Full distillation (authors', fixed point)", paper: Full distillation (paper), label: "authors' fixed point within paper ± 2 std"}
 n_learners: 20
 n_episodes: 5
 seed: 0
@@ -30,6 +31,7 @@ rows:
       Random (paper): {paper: {mean: -52, std: 88}}
       RL (PPO) (paper): {paper: {mean: 3980, std: 669}}
       Full distillation (authors'): {dataset: rl2sl/ant-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/ant-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 3115, std: 319}}
   - label: HalfCheetah-v4
     cells:
@@ -38,6 +40,7 @@ rows:
       RL (PPO) (paper): {paper: {mean: 1908, std: 1347}}
       Full distillation (distillhub): {dataset: distillhub/halfcheetah-k64}
       Full distillation (authors'): {dataset: rl2sl/halfcheetah-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/halfcheetah-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 2226, std: 242}}
   - label: Hopper-v4
     cells:
@@ -46,6 +49,7 @@ rows:
       RL (PPO) (paper): {paper: {mean: 1441, std: 532}}
       Full distillation (distillhub): {dataset: distillhub/hopper-k64}
       Full distillation (authors'): {dataset: rl2sl/hopper-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/hopper-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 2168, std: 302}}
   - label: Humanoid-v4
     cells:
@@ -53,6 +57,7 @@ rows:
       Random (paper): {paper: {mean: 123, std: 37}}
       RL (PPO) (paper): {paper: {mean: 631, std: 486}}
       Full distillation (authors'): {dataset: rl2sl/humanoid-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/humanoid-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 544, std: 32}}
   - label: HumanoidStandup-v4
     cells:
@@ -60,6 +65,7 @@ rows:
       Random (paper): {paper: {mean: 34034, std: 3028}}
       RL (PPO) (paper): {paper: {mean: 104950, std: 53667}}
       Full distillation (authors'): {dataset: rl2sl/humanoidstandup-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/humanoidstandup-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 138478, std: 6037}}
   - label: InvertedDoublePendulum-v4
     cells:
@@ -69,6 +75,7 @@ rows:
       RL (PPO) (paper): {paper: {mean: 7553, std: 1036}}
       Full distillation (distillhub): {dataset: distillhub/inverteddoublependulum-k64}
       Full distillation (authors'): {dataset: rl2sl/inverteddoublependulum-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/inverteddoublependulum-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 1235, std: 427}}
   - label: Reacher-v4
     cells:
@@ -78,6 +85,7 @@ rows:
       RL (PPO) (paper): {paper: {mean: -5.63, std: 0.22}}
       Full distillation (distillhub): {dataset: distillhub/reacher-k64}
       Full distillation (authors'): {dataset: rl2sl/reacher-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/reacher-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: -7.78, std: 0.57}}
   - label: Walker2d-v4
     cells:
@@ -85,4 +93,5 @@ rows:
       Random (paper): {paper: {mean: 2.1, std: 5.1}}
       RL (PPO) (paper): {paper: {mean: 3537, std: 432}}
       Full distillation (authors'): {dataset: rl2sl/walker2d-k64, obs_norm: warmup}
+      "Full distillation (authors', fixed point)": {dataset: rl2sl/walker2d-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 331.7, std: 117}}

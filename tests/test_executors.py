@@ -170,6 +170,51 @@ def test_auto_raises_a_jobs_own_error_and_runs_dependent_jobs_in_order():
         LocalExecutor(processes=0)
 
 
+def _children(pid: int) -> list[int]:
+    kids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                kids.append(int(entry.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the helper process through /proc")
+def test_ctrl_c_on_the_command_stops_its_helper_processes_too():
+    """Ctrl-C (SIGINT to the `distillhub` process alone) while a helper is mid-cell: the command says
+    `interrupted` with exit code 130 at once, not after the helper's cell (1000 x 100 episodes, half a minute
+    or more), and leaves no helper behind."""
+    from distillhub.executors.local import usable_cores
+
+    if usable_cores() < 2:
+        pytest.skip("auto runs in this process alone on one core")
+    proc = subprocess.Popen([sys.executable, "-m", "distillhub", "eval", "cartpole-2d-k3", "--dist", "lambda,xe,ortho-1,xe-1",
+                             "--agents", "1000", "--episodes", "100", "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline, helpers = time.monotonic() + 120, []
+        while not helpers and time.monotonic() < deadline and proc.poll() is None:
+            helpers = [k for k in _children(proc.pid) if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes()]
+            time.sleep(0.2)
+        assert helpers, "no helper process started"
+        time.sleep(8)  # the helper is up and playing a cell
+        proc.send_signal(signal.SIGINT)
+        sent = time.monotonic()
+        _, err = proc.communicate(timeout=120)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and "interrupted" in err
+    assert took < 15, f"the command took {took:.0f} s to stop"
+    deadline = time.monotonic() + 10
+    while any(Path(f"/proc/{h}").exists() and "Z" not in Path(f"/proc/{h}/stat").read_text().split()[2] for h in helpers):
+        assert time.monotonic() < deadline, "a helper process outlived the interrupted command"
+        time.sleep(0.2)
+
+
 def test_the_commands_evaluate_on_auto_and_workers_1_means_this_process_only():
     import argparse
 

@@ -136,8 +136,8 @@ class LocalExecutor:
                 drain(block=False)
         except BaseException:
             stop.set()
-            if not isinstance(sys.exc_info()[1], Exception):  # Ctrl-C: the helpers got it too
-                _discard_pool()
+            if not isinstance(sys.exc_info()[1], Exception):  # Ctrl-C: stop the helpers' jobs too, exit at once
+                _discard_pool(terminate=True)
             raise
         if broken.is_set():
             _discard_pool()
@@ -221,11 +221,15 @@ def _helper_pool(n: int):
     return _HELPERS["pool"]
 
 
-def _discard_pool() -> None:
+def _discard_pool(terminate: bool = False) -> None:
     pool = _HELPERS.pop("pool", None)
     _HELPERS.pop("key", None)
-    if pool is not None:
-        pool.shutdown(wait=False, cancel_futures=True)
+    if pool is None:
+        return
+    if terminate:  # a helper mid-job would otherwise finish it before this process could exit
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _pool_broken(error: BaseException) -> bool:
