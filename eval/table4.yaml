@@ -2,8 +2,9 @@
 # beside this project's. Random: the uniform random agent. RL: distillhub's PPO
 # baseline (`distillhub rl mujoco`), where a run exists on this CPU (its run summary is read, not
 # re-run). Full distillation: distillhub's own PPMO datasets (frozen observation statistics shipped in
-# the artifact) and the authors' published k=64 datasets (no statistics shipped: estimated, see
-# the notes and eval/mujoco_fixed_point.yaml).
+# the artifact) and the authors' published k=64 datasets (no statistics shipped: estimated two ways,
+# a warm-up and the learners' fixed point, one column each; see the notes and eval/mujoco_fixed_point.yaml).
+# `distillhub table eval/table4.yaml --reuse` evaluates only cells that are not in eval/results/table4.json.
 # A new result of ours is one entry in its row's cells, e.g. for a Hopper dataset and PPO run:
 #   Full distillation (distillhub): {dataset: distillhub/hopper-k64}
 #   RL (PPO): {run: distillation/ppo-hopper-v4}
@@ -22,7 +23,7 @@ seed: 0
 notes:
   - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), one decimal here (exact in the CSV/JSON)."
   - "distillhub's distillation exists for Reacher-v4 (20 min), InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), Hopper-v4 (94 min, 7,853 meta-epochs) and HalfCheetah-v4 (76 min, 10,100 meta-epochs), RL (PPO) for Reacher-v4 (20 min) and InvertedDoublePendulum-v4 (39 min, 4,231 epochs: the same training time as its distillation): each one run on this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet."
-  - "The authors' datasets ship no observation statistics: their cells estimate them by a 1000-step warm-up with a running normaliser, then frozen. The learners' own fixed point (--obs-norm fixed-point) is compared with it in eval/results/mujoco_fixed_point.md: better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d, so the warm-up stays here; neither reaches the paper on more than one environment."
+  - "The authors' datasets ship no observation statistics, so two estimates of them each have a column: Full distillation (authors'), a 1000-step warm-up with a running normaliser, then frozen; (authors', fixed point), the learners' own fixed point (--obs-norm fixed-point: re-estimated from the states the trained learners visit until it moves less than 1%, see eval/mujoco_fixed_point.yaml, whose numbers these are to the last digit). The fixed point is better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d; the warm-up lands within the paper on no environment, the fixed point on one (Ant)."
   - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std for that column."
 rows:
   - label: Ant-v4

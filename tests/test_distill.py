@@ -107,6 +107,28 @@ def test_ppo_baseline_runs_and_checkpoints(tmp_path):
     assert (out / "checkpoint.pt").exists() and len(_curves(out / "curves.csv")) == 3
 
 
+def test_ppo_may_resume_with_another_eval_every_and_trains_the_same(tmp_path):
+    """How often PPO scores its policy may change on --resume (a long run's evaluations cost more as the policy
+    survives longer): the periodic score plays copies on its own generator, so the training is the same bits."""
+    base = ["rl", "cartpole", "--dims", "1", "--n-steps", "16", "--n-envs", "2", "--minibatch", "16",
+            "--eval-learners", "2", "--eval-episodes", "1", "--final-learners", "2", "--final-episodes", "1", "--no-progress"]
+    ref, split = tmp_path / "ref", tmp_path / "split"
+    _cli(*base, "--epochs", "6", "--eval-every", "1", "--out", str(ref))
+    _cli(*base, "--epochs", "3", "--eval-every", "1", "--out", str(split))
+    _cli(*base, "--epochs", "6", "--eval-every", "3", "--out", str(split), "--resume")
+    a, b = _curves(ref / "curves.csv"), _curves(split / "curves.csv")
+    drop = {"seconds", "eval_score"}
+    assert [{k: v for k, v in r.items() if k not in drop} for r in a] == [{k: v for k, v in r.items() if k not in drop} for r in b]
+    assert [bool(r.get("eval_score")) for r in b] == [True, True, True, False, False, True]
+    first, second = (torch.load(p / "checkpoint.pt", weights_only=True)["params"] for p in (ref, split))
+    assert all(torch.equal(x, y) for x, y in zip(first, second, strict=True))
+    # the other evaluation settings stay fixed on resume
+    proc = _cli("rl", "cartpole", "--dims", "1", "--n-steps", "16", "--n-envs", "2", "--minibatch", "16", "--epochs", "7",
+                "--eval-learners", "3", "--eval-episodes", "1", "--final-learners", "2", "--final-episodes", "1",
+                "--out", str(split), "--resume", "--no-progress", check=False)
+    assert proc.returncode == 2 and "eval_learners" in proc.stderr
+
+
 def test_checkpoint_from_before_a_setting_existed_resumes_at_its_default():
     """A setting added to distillhub after a checkpoint was written is compatible at its default (the
     behaviour the checkpoint was made with), and refused at any other value."""

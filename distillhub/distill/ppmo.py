@@ -65,12 +65,13 @@ def task_of(settings) -> Task:
     return get_family(settings.family).task_from_settings(settings)
 
 
-def check_resume_settings(saved: dict[str, Any], mine: dict[str, Any], *, defaults: dict[str, Any] | None = None) -> None:
-    """Refuse a resume whose settings differ from the checkpoint's (budgets may change). A setting the
-    checkpoint does not have (added to distillhub after it was written) is compatible at its default,
-    ``defaults[key]``, which keeps the behaviour the checkpoint was made with."""
+def check_resume_settings(saved: dict[str, Any], mine: dict[str, Any], *, defaults: dict[str, Any] | None = None,
+                          changeable: frozenset[str] = frozenset()) -> None:
+    """Refuse a resume whose settings differ from the checkpoint's (budgets may change, and the settings in
+    ``changeable``). A setting the checkpoint does not have (added to distillhub after it was written) is
+    compatible at its default, ``defaults[key]``, which keeps the behaviour the checkpoint was made with."""
     defaults = defaults or {}
-    diff = [k for k in mine if k not in BUDGET_KEYS
+    diff = [k for k in mine if k not in BUDGET_KEYS and k not in changeable
             and (saved[k] != mine[k] if k in saved else k not in defaults or defaults[k] != mine[k])]
     if diff:
         raise DistillhubError(

@@ -64,7 +64,10 @@ class PPORun:
                 "tracker": self.tracker.state(), "epoch": self.epoch, "elapsed": self.elapsed, "history": self.history}
 
     def load_state_dict(self, st: dict[str, Any]) -> None:
-        check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPOSettings))
+        # how often the policy is scored may change: a periodic evaluation plays copies of the policy on its own
+        # generator and a frozen copy of the normaliser, so it never changes the training
+        check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPOSettings),
+                              changeable=frozenset({"eval_every"}))
         with torch.no_grad():
             for p, q in zip(self.params, st["params"]):
                 p.copy_(q)
