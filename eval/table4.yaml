@@ -22,7 +22,7 @@ n_episodes: 5
 seed: 0
 notes:
   - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), one decimal here (exact in the CSV/JSON)."
-  - "distillhub's distillation exists for Reacher-v4 (20 min), InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), Hopper-v4 (94 min, 7,853 meta-epochs) and HalfCheetah-v4 (76 min, 10,100 meta-epochs), RL (PPO) for Reacher-v4 (20 min) and InvertedDoublePendulum-v4 (39 min, 4,231 epochs: the same training time as its distillation): each one run on this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet."
+  - "distillhub's distillation exists for Reacher-v4 (20 min), InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), Hopper-v4 (94 min, 7,853 meta-epochs) and HalfCheetah-v4 (76 min, 10,100 meta-epochs); RL (PPO) for the same four, each on the training time of its distillation (Reacher 20 min; InvertedDoublePendulum 39 min; Hopper 94 min; HalfCheetah 76 min; epochs in the CSV/JSON notes): each one run on one core of this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet."
   - "The authors' datasets ship no observation statistics, so two estimates of them each have a column: Full distillation (authors'), a 1000-step warm-up with a running normaliser, then frozen; (authors', fixed point), the learners' own fixed point (--obs-norm fixed-point: re-estimated from the states the trained learners visit until it moves less than 1%, see eval/mujoco_fixed_point.yaml, whose numbers these are to the last digit). The fixed point is better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d; the warm-up lands within the paper on no environment, the fixed point on one (Ant)."
   - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std for that column."
 rows:
@@ -38,6 +38,7 @@ rows:
     cells:
       Random: {random: halfcheetah}
       Random (paper): {paper: {mean: -282, std: 79}}
+      RL (PPO): {run: distillation/ppo-halfcheetah-v4}
       RL (PPO) (paper): {paper: {mean: 1908, std: 1347}}
       Full distillation (distillhub): {dataset: distillhub/halfcheetah-k64}
       Full distillation (authors'): {dataset: rl2sl/halfcheetah-k64, obs_norm: warmup}
@@ -47,6 +48,7 @@ rows:
     cells:
       Random: {random: hopper}
       Random (paper): {paper: {mean: 21, std: 23}}
+      RL (PPO): {run: distillation/ppo-hopper-v4}
       RL (PPO) (paper): {paper: {mean: 1441, std: 532}}
       Full distillation (distillhub): {dataset: distillhub/hopper-k64}
       Full distillation (authors'): {dataset: rl2sl/hopper-k64, obs_norm: warmup}
