@@ -14,6 +14,7 @@ mirror: ../../shared/reference/rl-to-sl-2025
 columns: [Random, Random (paper), RL (PPO), RL (PPO) (paper), Full distillation (distillhub), Full distillation (authors'), "Full distillation (authors', fixed point)", Full distillation (paper)]
 within:
   - {column: Random, paper: Random (paper), label: "Random within paper ± 2 std"}
+  - {column: RL (PPO), paper: RL (PPO) (paper), label: "PPO within paper ± 2 std"}
   - {column: Full distillation (distillhub), paper: Full distillation (paper), label: "distillhub within paper ± 2 std"}
   - {column: Full distillation (authors'), paper: Full distillation (paper), label: "authors' within paper ± 2 std"}
   - {column: "Full distillation (authors', fixed point)", paper: Full distillation (paper), label: "authors' fixed point within paper ± 2 std"}
