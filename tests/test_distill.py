@@ -105,6 +105,11 @@ def test_ppo_baseline_runs_and_checkpoints(tmp_path):
                 "--out", str(out), "--no-progress")
     assert "PPO cartpole-1d after 3 epochs" in proc.stdout
     assert (out / "checkpoint.pt").exists() and len(_curves(out / "curves.csv")) == 3
+    assert "stopped at" not in proc.stderr  # no time budget was given
+    # a time budget that the epoch count cuts short is said, with how to go on
+    proc = _cli("rl", "cartpole", "--dims", "1", "--epochs", "2", "--n-steps", "16", "--eval-every", "0",
+                "--time-budget-s", "100000", "--out", str(tmp_path / "capped"), "--no-progress")
+    assert "stopped at --epochs 2 with" in proc.stderr and "--resume and a larger --epochs" in proc.stderr
 
 
 def test_ppo_may_resume_with_another_eval_every_and_trains_the_same(tmp_path):

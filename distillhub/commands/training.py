@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from distillhub.commands.base import Command, Parser, add_executor_args, executor_from
@@ -75,7 +76,17 @@ def run_distill(args: argparse.Namespace) -> int:
     r = ds.card.meta["results"][-1]
     print(f"{ds.name}: {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± {r['std']:.1f} "
           f"(meta-epoch {ds.card.meta['provenance']['selected_meta_epoch']} of {run.epoch}); dataset in {run.out / 'dataset'}")
+    _say_unspent_budget(run, settings.meta_epochs, "--meta-epochs")
     return 0
+
+
+def _say_unspent_budget(run, cap: int, flag: str) -> None:
+    """A run given --time-budget-s that stopped at its epoch count first: say so, and how to go on."""
+    budget = run.s.time_budget_s
+    if budget and run.epoch >= cap and run.elapsed < budget:
+        print(f"note: stopped at {flag} {cap} with {run.elapsed:.0f} s of the {budget:.0f} s --time-budget-s used; "
+              f"to train for the rest, run the same command with --resume and a larger {flag} (say {flag} 1000000)",
+              file=sys.stderr)
 
 
 def run_rl(args: argparse.Namespace) -> int:
@@ -92,6 +103,7 @@ def run_rl(args: argparse.Namespace) -> int:
     where = run.task.label
     print(f"PPO {where} after {run.epoch} epochs: {res['mean']:.1f} ± {res['std']:.1f} "
           f"({res['n_learners']} x {res['n_episodes']} episodes, sampled actions); run folder {run.out}")
+    _say_unspent_budget(run, settings.epochs, "--epochs")
     return 0
 
 
