@@ -8,6 +8,7 @@ import torch
 from distillhub.distill.ppmo import PPMORun
 from distillhub.distill.settings import PPMOSettings, family_defaults
 from distillhub.envs.training import AtariTrainEnv
+from distillhub.errors import DistillhubError
 from tests.clitools import run_cli
 
 pytest.importorskip("ale_py")
@@ -100,6 +101,34 @@ def test_bfloat16_autocast_trains_in_float32_parameters(tmp_path):
     assert run.data.x.dtype == torch.float32 and all(v.dtype == torch.float32 for v in run.data.encoder.values())
     assert torch.isfinite(torch.tensor([row["pg_loss"], row["v_loss"]])).all()
     run.env.close()
+
+
+def test_auto_precision_is_chosen_for_the_device_and_a_resume_keeps_the_saved_one(tmp_path):
+    """Atari's default ``--precision auto`` trains in bfloat16 only where the device computes it natively
+    (on CPUs without AMX / AVX512-BF16 torch emulates it, and it is slower); the run records the choice, and a
+    resume under ``auto`` keeps the checkpoint's precision, while an explicit other precision is refused."""
+    from distillhub.distill.common import fast_bfloat16, resolve_precision
+
+    native = fast_bfloat16("cpu")
+    assert resolve_precision("auto", "cpu") == ("bfloat16" if native else "float32")
+    assert resolve_precision("float32") == "float32" and resolve_precision("bfloat16") == "bfloat16"
+    assert _tiny().precision == "auto"
+    run = PPMORun(_tiny(), tmp_path / "auto")
+    assert run.s.precision == ("bfloat16" if native else "float32")
+    run.env.close()
+    other = "float32" if native else "bfloat16"  # what auto would not pick here
+    made = PPMORun(_tiny(precision=other), tmp_path / "made")
+    made.meta_epoch()
+    state = made.state_dict()
+    made.env.close()
+    resumed = PPMORun(_tiny(), tmp_path / "made")
+    resumed.load_state_dict(state)
+    assert resumed.s.precision == other
+    resumed.env.close()
+    explicit = PPMORun(_tiny(precision=resolve_precision("auto")), tmp_path / "made")
+    with pytest.raises(DistillhubError, match="different settings \\(precision\\)"):
+        explicit.load_state_dict(state)
+    explicit.env.close()
 
 
 BAD = {

@@ -215,6 +215,50 @@ def test_ctrl_c_on_the_command_stops_its_helper_processes_too():
         time.sleep(0.2)
 
 
+HELPER_BUSY_SCRIPT = """
+import multiprocessing, os, sys, time
+
+from distillhub.executors import Job, LocalExecutor
+
+
+def slow_in_a_helper(marker):
+    if multiprocessing.parent_process() is not None:  # a helper: say it is busy, then take two minutes
+        open(marker, "w").write("busy")
+        time.sleep(120)
+    return 0
+
+
+def fail_once_a_helper_is_busy(marker):
+    deadline = time.monotonic() + 90
+    while not os.path.exists(marker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    raise RuntimeError("this process's own job failed")
+
+
+if __name__ == "__main__":
+    LocalExecutor(processes="auto").run([Job(fail_once_a_helper_is_busy, (sys.argv[1],)),
+                                         Job(slow_in_a_helper, (sys.argv[1],))])
+"""
+
+
+def test_an_error_here_while_a_helper_is_mid_job_comes_out_at_once(tmp_path):
+    """This process's own job raises while a helper is two minutes into another: the error ends the
+    program at once (the helper is stopped), not after the helper's job."""
+    from distillhub.executors.local import usable_cores
+
+    if usable_cores() < 2:
+        pytest.skip("auto runs in this process alone on one core")
+    script, marker = tmp_path / "busy.py", tmp_path / "busy"
+    script.write_text(HELPER_BUSY_SCRIPT)
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, str(script), str(marker)], check=False, cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    took = time.monotonic() - start
+    assert marker.read_text() == "busy", "no helper took the slow job"
+    assert proc.returncode == 1 and "this process's own job failed" in proc.stderr
+    assert took < 60, f"the program took {took:.0f} s to end: it waited for the helper's job"
+
+
 def test_the_commands_evaluate_on_auto_and_workers_1_means_this_process_only():
     import argparse
 

@@ -20,7 +20,14 @@ from typing import Any, cast
 import torch
 
 from distillhub.dataset import Dataset
-from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout, mean_of
+from distillhub.distill.common import (
+    EpisodeTracker,
+    autocast,
+    clipped_surrogate,
+    collect_rollout,
+    mean_of,
+    resolve_precision,
+)
 from distillhub.distill.policies import (
     CNNLearner,
     DistilledData,
@@ -96,7 +103,8 @@ class PPMORun:
 
     def __init__(self, settings: PPMOSettings, out_dir: str | Path, *, name: str | None = None) -> None:
         self.device = check_device(settings.device)  # cuda where there is none: one line, before anything runs
-        self.s = settings
+        self.auto_precision = settings.precision == "auto"  # chosen for this device here; a resume keeps the saved one
+        self.s = dataclasses.replace(settings, precision=resolve_precision(settings.precision, self.device))
         self.task = task_of(settings)
         if self.s.k <= 0:
             self.s = dataclasses.replace(self.s, k=self.task.k_min)
@@ -187,6 +195,8 @@ class PPMORun:
         }
 
     def load_state_dict(self, st: dict[str, Any]) -> None:
+        if self.auto_precision and "precision" in st["settings"]:
+            self.s = dataclasses.replace(self.s, precision=st["settings"]["precision"])
         check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPMOSettings))
         self.data.load(st["data"])
         self.critic.load_state_dict(st["critic"])
@@ -332,8 +342,9 @@ class PPMORun:
     def _evaluate(self, ds: Dataset, n: int, m: int, seed: int, *, fast: bool = False):
         """The evaluator's cell on ``ds``. ``fast`` (periodic model selection on Atari): played through
         ale-py's C++ emulators in bfloat16, several times faster than the card's gymnasium pipeline, with
-        the same frames except right after a reset; the card's result always uses the card's pipeline."""
-        extra: dict[str, Any] = dict(self.task.impl.fast_play) if fast else {}
+        the same frames except right after a reset, in the run's precision (bfloat16 only where it is fast);
+        the card's result always uses the card's pipeline, in float32."""
+        extra: dict[str, Any] = {**self.task.impl.fast_play, "precision": self.s.precision} if fast else {}
         return evaluate(ds, self.s.distribution, n_learners=n, n_episodes=m, seed=seed, device=self.device,
                         max_steps=(self.s.eval_max_steps or None) if fast else None, **extra)
 

@@ -14,7 +14,14 @@ from typing import Any
 
 import torch
 
-from distillhub.distill.common import EpisodeTracker, autocast, clipped_surrogate, collect_rollout, mean_of
+from distillhub.distill.common import (
+    EpisodeTracker,
+    autocast,
+    clipped_surrogate,
+    collect_rollout,
+    mean_of,
+    resolve_precision,
+)
 from distillhub.distill.policies import learner_family, make_critic
 from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
@@ -33,11 +40,12 @@ class PPORun:
 
     def __init__(self, settings: PPOSettings, out_dir: str | Path) -> None:
         self.device = check_device(settings.device)  # cuda where there is none: one line, before anything runs
-        self.s = settings
+        self.auto_precision = settings.precision == "auto"  # chosen for this device here; a resume keeps the saved one
+        self.s = dataclasses.replace(settings, precision=resolve_precision(settings.precision, self.device))
         self.task = task_of(settings)
         self.out = Path(out_dir)
         self.spec = LearnerSpec.parse(settings.learner)
-        autocast(settings.precision, self.device)  # an unknown precision fails here, before any environment starts
+        autocast(self.s.precision, self.device)  # an unknown precision fails here, before any environment starts
         s, task, dev = self.s, self.task, self.device
         self.family = learner_family(task, 0)
         self.g = torch.Generator().manual_seed(s.seed)  # drawn on the CPU on every device, then moved
@@ -66,6 +74,8 @@ class PPORun:
     def load_state_dict(self, st: dict[str, Any]) -> None:
         # how often the policy is scored may change: a periodic evaluation plays copies of the policy on its own
         # generator and a frozen copy of the normaliser, so it never changes the training
+        if self.auto_precision and "precision" in st["settings"]:
+            self.s = dataclasses.replace(self.s, precision=st["settings"]["precision"])
         check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPOSettings),
                               changeable=frozenset({"eval_every"}))
         with torch.no_grad():

@@ -78,9 +78,11 @@ class _Common:
     do (Centipede's raw rewards run from 1 to 900, and a value loss in the thousands swamps the encoder's
     gradients); scores are always the raw game score."""
     precision: str = "float32"
-    """Compute dtype of the networks' forward passes (float32 or bfloat16, by autocast; parameters, optimiser
-    state and losses stay float32). bfloat16 runs Atari's convolutions about 3x faster on CPUs with AMX /
-    AVX512-BF16 and on GPUs; elsewhere it can be slower."""
+    """Compute dtype of the networks' forward passes (float32, bfloat16 by autocast, or auto; parameters,
+    optimiser state and losses stay float32). bfloat16 runs Atari's convolutions about 3x faster on CPUs with
+    AMX / AVX512-BF16 and on GPUs; elsewhere torch emulates it and it is slower (1.5x on an AVX512 Xeon
+    without them). auto: bfloat16 where the device has it natively, else float32; run.json records the
+    choice, and a resumed run keeps it."""
     device: str = "cpu"
     """Where the networks and their updates run (PPMO's dataset, learners, critic and meta-gradient; PPO's policy and
     critic), and the periodic and final evaluations: cpu, cuda, cuda:N or auto (CUDA when there is one). The

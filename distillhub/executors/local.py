@@ -136,7 +136,10 @@ class LocalExecutor:
                 drain(block=False)
         except BaseException:
             stop.set()
-            if not isinstance(sys.exc_info()[1], Exception):  # Ctrl-C: stop the helpers' jobs too, exit at once
+            # Ctrl-C, or an error here while a helper is mid-job: stop the helpers' jobs too, so the error comes
+            # out at once and the process can exit (a kept helper would finish its job first); the next run
+            # starts new helpers
+            if not isinstance(sys.exc_info()[1], Exception) or any(t.is_alive() for t in feeders):
                 _discard_pool(terminate=True)
             raise
         if broken.is_set():

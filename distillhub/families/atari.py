@@ -48,7 +48,7 @@ class AtariFamily(TaskFamily):
     settings_defaults: ClassVar[dict[str, Any]] = {
         "clip": 0.1, "n_envs": 8, "n_steps": 128, "minibatch": 256, "x_init": "states", "eval_every": 25,
         "eval_learners": 4, "eval_episodes": 1, "eval_max_steps": 2000, "final_learners": 8, "final_episodes": 1,
-        "meta_epochs": 2000, "k": 0, "precision": "bfloat16", "inner_lr_lr": 5e-6, "reward_clip": 1.0,
+        "meta_epochs": 2000, "k": 0, "precision": "auto", "inner_lr_lr": 5e-6, "reward_clip": 1.0,
     }
     settings_skip = ("family", "dims", "env")
     max_encoder_level = 4
