@@ -130,11 +130,28 @@ def plot_curves(path: Path, rows: list[dict[str, Any]], *, x: str, title: str) -
 
 
 def hardware(device: str | torch.device | None = None) -> str:
-    """This machine for provenance: CPU, torch and its threads, and the GPU where ``device`` is one."""
-    text = f"{platform.machine()} {os.cpu_count()} cores, torch {torch.__version__} ({torch.get_num_threads()} threads)"
+    """This machine for provenance: CPU (its model, vector unit and whether it computes bfloat16 natively,
+    which decides Atari's ``--precision auto``), torch and its threads, and the GPU where ``device`` is one."""
+    from distillhub.distill.common import fast_bfloat16
+
+    cpu = [_cpu_model(), torch.backends.cpu.get_cpu_capability(),
+           "native bfloat16" if fast_bfloat16("cpu") else "no native bfloat16"]
+    text = (f"{platform.machine()} {os.cpu_count()} cores ({', '.join(c for c in cpu if c)}), torch {torch.__version__} "
+            f"({torch.get_num_threads()} threads)")
     if device is not None and torch.device(device).type == "cuda":
         text += f", {torch.cuda.get_device_name(torch.device(device))} (CUDA {torch.version.cuda})"
     return text
+
+
+def _cpu_model() -> str:
+    """The CPU's model name (Linux's /proc/cpuinfo; elsewhere what ``platform`` knows, maybe nothing)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
 
 
 def code_version() -> str:
