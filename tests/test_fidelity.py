@@ -318,6 +318,24 @@ def test_rank_metrics_known_values():
     assert math.isclose(m["top1_pct_of_best"], 100 * fav / q.max())  # ties for the favourite: their mean
 
 
+def test_group_ranking_says_which_groups_the_proxy_over_and_under_rates():
+    """Four architectures: the proxy ranks the two 0-layer nets top while RL ranks them bottom."""
+    import pandas as pd
+
+    from distillhub.fidelity.metrics import group_ranking
+
+    archs = pd.DataFrame({"L": [0, 0, 2, 2], "h": [np.nan, np.nan, 16, 200], "act": [None, None, "tanh", "relu"],
+                          "one_step": [400.0, 300.0, 200.0, 100.0], "gt_mean": [10.0, 20.0, 30.0, 40.0]})
+    g = group_ranking(archs, fields=("L", "h", "act")).set_index(["field", "value"])
+    # percentile ranks: proxy 1.0, 0.75, 0.5, 0.25; truth 0.25, 0.5, 0.75, 1.0
+    assert g.loc[("L", "0"), "n"] == 2 and g.loc[("L", "0"), "rank_shift"] == pytest.approx(0.5)
+    assert g.loc[("L", "2"), "rank_shift"] == pytest.approx(-0.5)
+    assert g.loc[("L", "0"), "truth_mean"] == 15.0 and g.loc[("L", "0"), "proxy_mean"] == 350.0
+    assert g.loc[("L", "0"), "spearman_within"] == pytest.approx(-1.0)
+    assert set(g.loc["h"].index) == {"8-31", "128-512"} and set(g.loc["act"].index) == {"tanh", "relu"}  # L = 0 is its own row
+    assert np.isnan(g.loc[("h", "8-31"), "spearman_within"])  # one architecture: no rho
+
+
 def test_bootstrap_interval_and_noise_ceiling():
     rng = np.random.default_rng(1)
     truth = rng.normal(size=50)
@@ -365,6 +383,9 @@ def test_run_fidelity_tiny_and_deterministic(tmp_path):
     paths = res.write(tmp_path)
     assert sorted(p.name for p in paths) == ["fidelity-archs.csv", "fidelity.csv", "fidelity.json", "fidelity.md",
                                              "fidelity.png"]
+    assert "## Where the one-step score mis-ranks" in (tmp_path / "fidelity.md").read_text()
+    groups = res.groups()
+    assert set(groups["field"]) <= {"L", "h", "act", "init", "out_gain"} and groups.groupby("field")["n"].sum().le(5).all()
     saved = json.loads((tmp_path / "fidelity.json").read_text())
     assert saved["settings"]["n_archs"] == 5 and saved["settings"]["ppo"]["n_envs"] == 2
     from distillhub.plots import figure_pixels
@@ -426,6 +447,7 @@ def test_table_fidelity_kind(tmp_path, capsys):
     names = {p.name for p in (tmp_path / "res").iterdir()}
     assert {"fid.md", "fid.csv", "fid.json", "fid-archs.csv", "fid.png"} <= names
     assert "Spearman rho" in (tmp_path / "res" / "fid.md").read_text()
+    assert "## Where the one-step score mis-ranks" in (tmp_path / "res" / "fid.md").read_text()
     (tmp_path / "res" / "fid.png").unlink()
     assert main(["table", str(path), "--results-dir", str(tmp_path / "res"), "--plot-only"]) == 0
     assert (tmp_path / "res" / "fid.png").is_file()

@@ -348,7 +348,7 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
 
 def write_results(exp: Experiment, long: pd.DataFrame, wide: pd.DataFrame, out_dir: str | Path) -> list[Path]:
     """Write a run of ``exp`` into ``out_dir`` (created if need be): ``NAME.md`` (title, notes, cell sizes and
-    wall time, the wide table), ``NAME.csv`` and ``NAME.json`` (the long rows), ``NAME-archs.csv`` for a
+    wall time, the wide table, and a kind's further section: a fidelity study's groups), ``NAME.csv`` and ``NAME.json`` (the long rows), ``NAME-archs.csv`` for a
     fidelity study (every architecture's scores) and ``NAME.png`` where the kind has a picture. Returns the
     paths written, in that order."""
     from distillhub.plots import write_table_plot
@@ -367,7 +367,8 @@ def write_results(exp: Experiment, long: pd.DataFrame, wide: pd.DataFrame, out_d
         header = header.rstrip("\n") + (f"\n- {n_reused} of the {n_cells} random-agent and dataset cells were copied from the saved "
                                         "results (`--reuse`: same definition, dataset, size and seed; their seconds "
                                         "are those of the run that evaluated them)\n\n")
-    texts = {".md": header + render(long, wide, "md") + "\n", ".csv": render(long, wide, "csv"),
+    extra = f"\n{long.attrs['extra_md']}" if long.attrs.get("extra_md") else ""
+    texts = {".md": header + render(long, wide, "md") + "\n" + extra, ".csv": render(long, wide, "csv"),
              ".json": render(long, wide, "json")}
     if "archs" in long.attrs:  # a fidelity study: every architecture's scores beside the metrics
         texts["-archs.csv"] = long.attrs["archs"].to_csv(index=False)
@@ -581,6 +582,7 @@ def _fidelity(exp: Experiment, n_learners: int | None, n_episodes: int | None, s
                           executor=executor)
     long = result.metrics.copy()
     long.attrs["archs"] = result.archs
+    long.attrs["extra_md"] = result.groups_markdown()  # where the one-step score mis-ranks, after the table
     exp.notes = [result.summary(), *exp.notes, *result.notes()]
     return long, result.table()
 

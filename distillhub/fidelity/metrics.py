@@ -26,7 +26,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy import stats as sstats
 
-__all__ = ["METRICS", "TOP_K", "bootstrap_metrics", "noise_ceiling", "rank_metrics", "seed_splits"]
+__all__ = ["GROUP_FIELDS", "METRICS", "TOP_K", "bootstrap_metrics", "group_ranking", "noise_ceiling", "rank_metrics",
+           "seed_splits"]
 
 TOP_K = (5, 10, 20)
 METRICS = ("spearman", "kendall", *(f"spearman_top{k}" for k in TOP_K), "top1_pct_of_best", "regret_at_1_pct")
@@ -112,3 +113,35 @@ def noise_ceiling(per_seed: np.ndarray) -> Callable[[np.ndarray], dict[str, floa
         return {k: float(np.mean([r[k] for r in rows])) for k in METRICS}
 
     return fn
+
+
+def _width_band(h: float) -> str:
+    return "8-31" if h < 32 else "32-127" if h < 128 else "128-512"
+
+
+GROUP_FIELDS = ("L", "h", "act", "init", "out_gain")
+"""The fields of a search space's architectures that :func:`group_ranking` groups by (width in bands)."""
+
+
+def group_ranking(archs, proxy: str = "one_step", truth: str = "gt_mean", fields: tuple[str, ...] = GROUP_FIELDS):
+    """Where ``proxy`` mis-ranks: one row per (field, value) of the architectures in ``archs`` (a DataFrame with
+    the ``fields`` as columns, width ``h`` in bands; a missing value, such as the width and activation of a
+    0-layer net, is no group, as those nets are the row ``L = 0``), with ``n``, the mean ``truth`` and ``proxy``, ``rank_shift`` (the mean of the proxy's
+    percentile rank minus the truth's, over the group: +0.3 means the proxy puts the group 30 percentile
+    points above where RL puts it, so it is over-rated) and ``spearman_within`` (rho inside the group)."""
+    import pandas as pd
+
+    shift = archs[proxy].rank(pct=True) - archs[truth].rank(pct=True)
+    rows = []
+    for f in fields:
+        if f not in archs.columns:
+            continue
+        present = archs[f].dropna()
+        values = present.map(lambda v: _width_band(v) if f == "h" else str(int(v)) if f == "L" else str(v))
+        for value, idx in values.groupby(values, sort=True).groups.items():
+            sub = archs.loc[idx]
+            rows.append({"field": f, "value": value, "n": len(sub), "truth_mean": float(sub[truth].mean()),
+                         "proxy_mean": float(sub[proxy].mean()), "rank_shift": float(shift.loc[idx].mean()),
+                         "spearman_within": _spearman(sub[proxy].to_numpy(float), sub[truth].to_numpy(float))})
+    return pd.DataFrame(rows, columns=["field", "value", "n", "truth_mean", "proxy_mean", "rank_shift",
+                                       "spearman_within"])

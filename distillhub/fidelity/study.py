@@ -124,6 +124,18 @@ class FidelityResult:
         wide.index.name, wide.columns.name = None, None
         return wide
 
+    def groups(self, proxy: str = "one_step") -> pd.DataFrame:
+        """Where ``proxy`` (a column of ``archs``: ``one_step``, ``n_params``, ...) mis-ranks, by architecture
+        group (:func:`distillhub.fidelity.metrics.group_ranking`): per depth, width band, activation,
+        init and output gain, the mean truth and proxy, the rank shift and the rho within the group."""
+        from distillhub.fidelity.metrics import group_ranking
+
+        return group_ranking(self.archs, proxy=proxy)
+
+    def groups_markdown(self) -> str:
+        """The one-step score's :meth:`groups` as a Markdown section (:func:`groups_markdown`)."""
+        return groups_markdown(self.archs)
+
     def summary(self) -> str:
         """The title line: dataset, space, sizes and the one-step score's rho."""
         s, r = self.settings, self.metrics.set_index(["key", "metric"])
@@ -165,7 +177,8 @@ class FidelityResult:
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        md = f"# {self.summary()}\n\n" + "".join(f"- {n}\n" for n in self.notes()) + "\n" + self.table().to_markdown() + "\n"
+        md = (f"# {self.summary()}\n\n" + "".join(f"- {n}\n" for n in self.notes()) + "\n" + self.table().to_markdown()
+              + "\n\n" + self.groups_markdown())
         paths = [out / f"{name}.md", out / f"{name}.csv", out / f"{name}.json", out / f"{name}-archs.csv"]
         paths[0].write_text(md)
         paths[1].write_text(self.metrics.to_csv(index=False))
@@ -179,6 +192,23 @@ class FidelityResult:
     def settings_dict(self) -> dict[str, Any]:
         return {"dataset": self.dataset, "task": self.task, **asdict(self.settings), "space_definition": self.space.to_dict(),
                 "ppo": self.ppo.to_dict(), "protocol": GT_PROTOCOL}
+
+
+def groups_markdown(archs: pd.DataFrame) -> str:
+    """Where the one-step score of a study's ``archs`` (its ``-archs.csv``) mis-ranks, as a Markdown section:
+    :func:`distillhub.fidelity.metrics.group_ranking`'s rows, the largest rank shifts first."""
+    from distillhub.fidelity.metrics import group_ranking
+
+    g = group_ranking(archs).sort_values("rank_shift", ascending=False, key=lambda c: c.abs())
+    g = g.assign(group=[f"{f} = {v}" for f, v in zip(g.field, g.value, strict=True)])
+    table = g[["group", "n", "truth_mean", "proxy_mean", "rank_shift", "spearman_within"]].rename(columns={
+        "truth_mean": "mean RL return", "proxy_mean": "mean one-step score",
+        "rank_shift": "rank shift (one-step - RL percentile)", "spearman_within": "rho within"})
+    return ("## Where the one-step score mis-ranks, by architecture group\n\n"
+            "Rank shift: the group's mean percentile rank by the one-step score minus its rank by RL "
+            "(+0.30: the one-step score puts it 30 points above where RL puts it, over-rated; negative: "
+            "under-rated). Largest shifts first.\n\n"
+            + table.to_markdown(index=False, floatfmt=".2f") + "\n")
 
 
 def _dataset(ref: Dataset | str | os.PathLike) -> Dataset:
