@@ -19,6 +19,7 @@ it is conservative, since each half has fewer seeds than the full ground truth.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import warnings
 from collections.abc import Callable
@@ -115,8 +116,11 @@ def noise_ceiling(per_seed: np.ndarray) -> Callable[[np.ndarray], dict[str, floa
     return fn
 
 
-def _width_band(h: float) -> str:
-    return "8-31" if h < 32 else "32-127" if h < 128 else "128-512"
+def _group_label(field: str, value) -> str:
+    """A group's name: width in bands, depth as an integer, anything else as it is."""
+    if field == "h":
+        return "8-31" if value < 32 else "32-127" if value < 128 else "128-512"
+    return str(int(value)) if field == "L" else str(value)
 
 
 GROUP_FIELDS = ("L", "h", "act", "init", "out_gain")
@@ -137,7 +141,7 @@ def group_ranking(archs, proxy: str = "one_step", truth: str = "gt_mean", fields
         if f not in archs.columns:
             continue
         present = archs[f].dropna()
-        values = present.map(lambda v: _width_band(v) if f == "h" else str(int(v)) if f == "L" else str(v))
+        values = present.map(functools.partial(_group_label, f))
         for value, idx in values.groupby(values, sort=True).groups.items():
             sub = archs.loc[idx]
             rows.append({"field": f, "value": value, "n": len(sub), "truth_mean": float(sub[truth].mean()),
