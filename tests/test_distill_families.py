@@ -64,3 +64,22 @@ def test_ppo_baseline_on_other_families(tmp_path, args):
     proc = _cli("rl", *args, "--epochs", "2", "--n-envs", "2", "--n-steps", "16", "--minibatch", "16", "--eval-every", "0",
                 "--final-learners", "2", "--final-episodes", "1", "--out", str(out), "--no-progress")
     assert "after 2 epochs" in proc.stdout and len(_curves(out / "curves.csv")) == 2
+
+
+def test_cartpole_starts_from_a_dataset_of_the_same_task_only(tmp_path):
+    """`--init-from` on cart-pole (fine-tuning a dataset for another learner distribution): x, y and the inner lr
+    are the source's; a dataset of another number of dimensions is refused in one line."""
+    from distillhub.registry import load_dataset
+
+    src = load_dataset("cartpole-2d-k3")
+    out = tmp_path / "space"
+    base = ["distill", "cartpole", "--dims", "2", "--k", "3", "--init-from", str(src.path), "--final-learners", "2",
+            "--final-episodes", "1", "--no-progress"]
+    _cli(*base, "--distribution", "space:mlp", "--meta-epochs", "0", "--out", str(out))
+    ds = Dataset.load(out / "dataset")
+    assert torch.equal(ds.x, src.x) and torch.equal(ds.y, src.y) and torch.equal(ds.inner_lr, src.inner_lr)
+    assert ds.card.meta["learner"]["distribution"] == "space:mlp"
+    proc = _cli("distill", "cartpole", "--dims", "5", "--k", "3", "--init-from", str(src.path), "--meta-epochs", "1",
+                "--out", str(tmp_path / "bad"), "--no-progress", check=False)
+    assert proc.returncode == 2 and "is a dataset for cartpole-2d" in proc.stderr and "not cartpole-5d" in proc.stderr
+    assert "Traceback" not in proc.stderr

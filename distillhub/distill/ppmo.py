@@ -170,8 +170,9 @@ class PPMORun:
         """Start from another dataset: its x, y, inner lr (and y_logstd), and the first
         ``encoder_level`` layers of its encoder (the ladder: level l starts from level l + 1)."""
         src = Dataset.load(path / "dataset" if (path / "dataset" / "dataset.safetensors").exists() else path)
-        if src.task.env_id != self.task.env_id:
-            raise DistillhubError(f"--init-from: {path} is a dataset for {src.task.env_id}, not {self.task.env_id}")
+        if (src.task.env_id, src.task.env_kwargs) != (self.task.env_id, self.task.env_kwargs):
+            raise DistillhubError(f"--init-from: {path} is a dataset for {src.task.name} ({src.task.env_id}), "
+                                  f"not {self.task.name} ({self.task.env_id})")
         if src.k != self.s.k:
             raise DistillhubError(f"--init-from: {path} has k = {src.k}; pass --k {src.k}")
         level = int((src.card.meta.get("encoder") or {}).get("level") or 0)

@@ -30,7 +30,7 @@ def cartpole_task(dims: object) -> Task:
 class CartPoleFamily(TaskFamily):
     name = "cartpole"
     summary = "N-D cart-pole (distillhub/NDCartPole-v0): --dims N, alpha_c MLP learners"
-    settings_skip = ("family", "game", "env", "encoder_level", "init_from", "eval_max_steps", "precision", "critic",
+    settings_skip = ("family", "game", "env", "encoder_level", "eval_max_steps", "precision", "critic",
                      "reward_clip")
     batched_ppo = True
 

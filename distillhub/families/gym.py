@@ -79,7 +79,7 @@ class GymFamily(TaskFamily):
     name = "gym"
     summary = "any gymnasium environment with a flat Box observation (--env Acrobot-v1, Pendulum-v1 ...): MLP learners"
     settings_defaults: ClassVar[dict[str, Any]] = {"env": "Acrobot-v1"}
-    settings_skip = ("family", "dims", "game", "encoder_level", "init_from", "precision", "critic")
+    settings_skip = ("family", "dims", "game", "encoder_level", "precision", "critic")
 
     def task_for_name(self, name: str):
         ids = _registered()
