@@ -253,11 +253,54 @@ def test_bad_ppo_settings(kw):
         PPOConfig(**kw)
 
 
-def test_no_rl_trainer_for_other_tasks():
-    from distillhub.envs.tasks import mujoco_task
+def test_no_rl_trainer_for_atari():
+    from distillhub.envs.tasks import atari_task
 
-    with pytest.raises(UnsupportedTaskError, match="N-D cart-pole only"):
-        ground_truth(mujoco_task("Reacher"), [LearnerSpec()], seeds=1, env_steps=10)
+    with pytest.raises(UnsupportedTaskError, match="hours of CPU"):
+        ground_truth(atari_task("Pong", "gymnasium"), [LearnerSpec()], seeds=1, env_steps=10)
+
+
+MUJOCO_TINY = PPOConfig(n_envs=2, n_steps=50, minibatch=50, policy_epochs=1)
+
+
+def test_a_mujoco_ground_truth_policy_is_the_policy_distillhub_rl_trains(isolated_cache, tmp_path):
+    """MuJoCo has no batched trainer: each policy is one ``PPORun`` with ``distillhub rl mujoco``'s settings
+    (MuJoCo's own clip and entropy coefficient where the study gives cart-pole's defaults), trained exactly as
+    the command trains it, and cached like the batched ones."""
+    import csv
+
+    from distillhub.envs.tasks import mujoco_task
+    from distillhub.fidelity.ppo import effective_config, ppo_settings, train_one
+
+    task, spec = mujoco_task("Reacher"), LearnerSpec(L=1, h=16, act="tanh")
+    cfg = effective_config(task, MUJOCO_TINY)
+    assert (cfg.clip, cfg.ent_coef, cfg.n_envs) == (0.1, 0.0, 2)  # MuJoCo's defaults, the study's rollout size
+    assert effective_config(TASK, TINY) == TINY  # cart-pole keeps what it is given (its cache keys unchanged)
+    one = train_one(task, spec, 3, env_steps=200, config=MUJOCO_TINY, episodes=2)
+    assert one.env_steps == 200 and len(one.returns) == 2 and one.score == pytest.approx(sum(one.returns) / 2)
+    s = ppo_settings(task, spec, 3, env_steps=200, config=MUJOCO_TINY)
+    out = tmp_path / "rl"
+    proc = subprocess.run([sys.executable, "-m", "distillhub", "rl", "mujoco", "--env", "Reacher-v4", "--learner", str(spec),
+                           "--seed", "3", "--epochs", str(s.epochs), "--n-envs", "2", "--n-steps", "50", "--minibatch", "50",
+                           "--policy-epochs", "1", "--eval-every", "0", "--final-learners", "1", "--final-episodes", "1",
+                           "--out", str(out), "--no-progress"], cwd=ROOT, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with open(out / "curves.csv") as f:
+        curve = [float(r["train_return"]) for r in csv.DictReader(f)]
+    np.testing.assert_allclose(one.train_returns, curve, rtol=1e-6)  # the same training, epoch by epoch
+    gt = ground_truth(task, [spec, LearnerSpec(L=0)], seeds=[3], env_steps=200, config=MUJOCO_TINY, episodes=2)
+    assert not gt["cached"].any() and gt.set_index("spec").loc[str(spec), "score"] == one.score
+    assert ground_truth(task, [spec], seeds=[3], env_steps=200, config=MUJOCO_TINY, episodes=2)["cached"].all()
+    assert len(list(cache_dir(task).glob("*.json"))) == 2
+
+
+def test_a_mujoco_fidelity_study_runs_and_keeps_the_datasets_statistics(isolated_cache):
+    res = run_fidelity("reacher-k64", n_archs=3, seeds=1, ppo_steps=200, gt_episodes=1, learners=2, episodes=1,
+                       bootstrap=10, ppo=MUJOCO_TINY)
+    assert len(res.archs) == 3 and res.protocol == "ppo-run-v1" and "ppo-run-v1" in res.notes()[0]
+    assert res.ppo.clip == 0.1 and np.isfinite(res.archs[["one_step", "random_data", "gt_mean"]].to_numpy()).all()
+    rnd = random_dataset(dh.load("reacher-k64"))
+    assert torch.equal(rnd.extras["obs_mean"], dh.load("reacher-k64").extras["obs_mean"])
 
 
 # ------------------------------------------------------------------------------------- ground truth cache
@@ -431,10 +474,16 @@ def test_cli_bad_input_one_line_exit_2(args, match, tmp_path, capsys):
     assert err.count("\n") == 1 and err.startswith("distillhub fidelity: error:") and match in err
 
 
-def test_cli_dataset_without_rl_trainer(capsys):
-    assert main(["fidelity", "reacher-k64", "--no-progress"]) == 2
+def test_cli_dataset_without_rl_trainer(tmp_path, capsys):
+    from distillhub.dataset import Dataset
+    from distillhub.envs.tasks import atari_task
+
+    ds = Dataset.from_tensors(torch.rand(4, 4, 84, 84), torch.randn(4, 6), 0.02, atari_task("Pong", "gymnasium"),
+                              name="pong-k4", provenance={"kind": "distilled", "algorithm": "ppmo"})
+    ds.save(tmp_path / "pong")
+    assert main(["fidelity", str(tmp_path / "pong"), "--space", "nature-cnn", "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "mujoco" in err and "cart-pole only" in err
+    assert err.count("\n") == 1 and "atari" in err and "hours of CPU" in err
 
 
 def test_table_fidelity_kind(tmp_path, capsys):

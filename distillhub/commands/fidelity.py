@@ -43,7 +43,8 @@ FIDELITY = Command(
     "fidelity", help="does the one-step score rank architectures as RL training does?",
     description="Sample architectures from a search space, score each by the dataset's one-step score and by "
     "baselines (parameter count, FLOPs, synflow, a random dataset of the same shape), train each by PPO on the "
-    "real environment for a fixed budget with several seeds (batched; cached in DISTILLHUB_CACHE/groundtruth, "
+    "real environment for a fixed budget with several seeds (batched on N-D cart-pole, one `distillhub rl` run per "
+    "policy on MuJoCo and gym tasks; cached in DISTILLHUB_CACHE/groundtruth, "
     "shared by every dataset of the task), and report Spearman, Kendall tau-b, Spearman within the top 5/10/20, "
     "top-1 %% of best and regret@1 with 95%% bootstrap intervals, beside the ground truth's noise ceiling. "
     "Writes OUT/fidelity.md, .csv, .json, -archs.csv and .png.",

@@ -145,6 +145,7 @@ class PPORun:
 
             scores = score_policies(policy, task, n_copies, n_episodes, generator=g, device=self.device,
                                     max_steps=self.s.eval_max_steps or None, **extra)
+        self.last_scores = scores.double().cpu().flatten().tolist()  # each episode's return, for the caller who wants them
         return {"n_learners": n_copies, "n_episodes": n_episodes, "seed": seed,
                 **summarize(scores.double().cpu().numpy(), seed=seed)}
 

@@ -31,13 +31,19 @@ import pandas as pd
 from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import InvalidSettingsError
 from distillhub.executors.base import Executor
-from distillhub.fidelity.ppo import PPOConfig, check_trainable, shape_key, train_policies
+from distillhub.fidelity.ppo import PPOConfig, check_trainable, effective_config, shape_key, train_one, train_policies
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_device
 
 __all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "ground_truth"]
 
 GT_PROTOCOL = "batched-ppo-v1"  # bump when training or scoring changes meaning: old entries stop matching
+ONE_BY_ONE_PROTOCOL = "ppo-run-v1"  # MuJoCo and gym: `distillhub rl`'s PPORun, one policy per job
+
+
+def protocol_of(task: Task) -> str:
+    """How ``task``'s ground truth is trained: batched on N-D cart-pole, one ``PPORun`` per policy elsewhere."""
+    return GT_PROTOCOL if task.impl.batched_ppo else ONE_BY_ONE_PROTOCOL
 
 
 def cache_dir(task: Task) -> Path:
@@ -50,7 +56,7 @@ def cache_key(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, confi
               device: str = "cpu") -> dict[str, Any]:
     """Everything a cached result depends on (``env_steps`` as trained: whole rollouts). A non-CPU device is
     part of the key (its float arithmetic differs in the last bits); CPU keys are what they always were."""
-    key = {"protocol": GT_PROTOCOL, "task": task.name, "env_id": task.env_id, "env_kwargs": dict(task.env_kwargs),
+    key = {"protocol": protocol_of(task), "task": task.name, "env_id": task.env_id, "env_kwargs": dict(task.env_kwargs),
            "spec": str(spec), "seed": int(seed), "env_steps": config.epochs_for(env_steps) * config.rollout_steps,
            "ppo": config.to_dict(), "episodes": int(episodes)}
     kind = check_device(device).type
@@ -116,8 +122,12 @@ def _train_chunk(task_dict: dict, members: list[tuple[str, int]], env_steps: int
     task = task_from_dict(task_dict)
     on_epoch = None if report is None else (lambda e, total: report(f"rollout {e}/{total}"))
     cfg = PPOConfig(**config)
-    results = train_policies(task, [(LearnerSpec.parse(s), seed) for s, seed in members], env_steps=env_steps,
-                             config=cfg, episodes=episodes, on_epoch=on_epoch, device=device)
+    if not task.impl.batched_ppo:  # MuJoCo, gym: one PPORun per policy
+        results = [train_one(task, LearnerSpec.parse(s), seed, env_steps=env_steps, config=cfg, episodes=episodes,
+                             device=device, on_epoch=on_epoch) for s, seed in members]
+    else:
+        results = train_policies(task, [(LearnerSpec.parse(s), seed) for s, seed in members], env_steps=env_steps,
+                                 config=cfg, episodes=episodes, on_epoch=on_epoch, device=device)
     return [{"spec": str(r.spec), "seed": r.seed, "score": r.score, "returns": r.returns,
              "train_returns": r.train_returns, "env_steps": r.env_steps, "seconds": r.seconds} for r in results]
 
@@ -142,7 +152,7 @@ def ground_truth(
     episodes with sampled actions. One row per (spec, seed): ``spec, seed, score, train_return,
     env_steps, seconds, cached``; cached results are read, missing ones trained and written."""
     check_trainable(task)
-    config = config or PPOConfig()
+    config = effective_config(task, config or PPOConfig())  # MuJoCo/gym: the family's PPO defaults where not given
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     if not seed_list:
         raise InvalidSettingsError("ground truth needs at least one seed")
@@ -164,7 +174,8 @@ def ground_truth(
             found[(str(spec), seed)] = {**entry, "cached": True}
     missing = [(s, seed) for s, seed in wanted if (str(s), seed) not in found]
     if missing:
-        chunks = _chunks(task, missing, chunk)
+        # one batched run per chunk on cart-pole; elsewhere one PPORun per job, so each is cached as it ends
+        chunks = _chunks(task, missing, chunk) if task.impl.batched_ppo else [[m] for m in missing]
 
         def store(rows: list[dict]) -> None:
             for r in rows:
@@ -178,10 +189,16 @@ def ground_truth(
 
         runner = get_executor(executor if executor is not None else "local", workers=jobs if executor is None else None)
         gpus = 1.0 if check_device(device).type == "cuda" else 0.0
+        unit = "chunk" if task.impl.batched_ppo else "policy"
+
+        def label(i: int, c: list[tuple[LearnerSpec, int]]) -> str:
+            if task.impl.batched_ppo:
+                return f"chunk {i + 1}/{len(chunks)} ({len(c)} policies)"
+            return f"policy {i + 1}/{len(chunks)}: {c[0][0]} seed {c[0][1]}"
+
         work = [Job(_train_chunk, (task.to_dict(), [(str(s), seed) for s, seed in c], env_steps, config.to_dict(), episodes),
-                    {"device": str(device)}, label=f"chunk {i + 1}/{len(chunks)} ({len(c)} policies)", report="report",
-                    num_gpus=gpus) for i, c in enumerate(chunks)]
-        runner.run(work, desc=f"PPO ground truth ({task.name})", unit="chunk", progress=progress,
+                    {"device": str(device)}, label=label(i, c), report="report", num_gpus=gpus) for i, c in enumerate(chunks)]
+        runner.run(work, desc=f"PPO ground truth ({task.name})", unit=unit, progress=progress,
                    on_done=lambda i, rows: store(rows))  # each chunk cached as it lands: an interruption keeps it
     rows = []
     for spec, seed in wanted:

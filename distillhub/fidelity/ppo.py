@@ -54,7 +54,10 @@ __all__ = [
     "PolicyResult",
     "UnsupportedTaskError",
     "check_trainable",
+    "effective_config",
+    "ppo_settings",
     "shape_key",
+    "train_one",
 ]
 
 Params = tuple[torch.Tensor, ...]
@@ -146,14 +149,75 @@ class PolicyResult:
     params: Params | None = None
 
 
+ONE_BY_ONE_FAMILIES = ("mujoco", "gym")
+"""Families whose ground truth is ``distillhub rl``'s PPO run once per policy (:func:`train_one`): flat
+observations, so one policy's run takes minutes on a CPU core. N-D cart-pole trains hundreds at once
+(:class:`BatchedPPO`)."""
+
+
 def check_trainable(task: Task) -> None:
-    """Refuse, in one line, a task this trainer has no PPO for."""
-    if not task.impl.batched_ppo:
+    """Refuse, in one line, a task this module has no PPO ground truth for (Atari)."""
+    if not (task.impl.batched_ppo or task.family in ONE_BY_ONE_FAMILIES):
         raise UnsupportedTaskError(
-            f"{task.label} is a{'n' if task.family[0] in 'aeiou' else ''} {task.family} task: ground truth by batched "
-            "PPO is implemented for N-D cart-pole only (other families' PPO runs one policy at a time; see "
-            "`distillhub rl`), so this study cannot rank its architectures by RL"
+            f"{task.label} is a{'n' if task.family[0] in 'aeiou' else ''} {task.family} task: ground truth by PPO is "
+            "implemented for N-D cart-pole (batched) and MuJoCo and gym tasks (one policy at a time); one Atari "
+            "policy's PPO run is hours of CPU, so this study cannot rank its architectures by RL"
         )
+
+
+def effective_config(task: Task, config: PPOConfig) -> PPOConfig:
+    """The PPO settings a ground-truth policy of ``task`` trains with. N-D cart-pole: ``config`` as it is.
+    MuJoCo and gym: a setting left at :class:`PPOConfig`'s default (``distillhub rl cartpole``'s) takes the
+    family's own ``distillhub rl`` default instead (MuJoCo's clip 0.1 and no entropy bonus), so a MuJoCo study
+    trains what ``distillhub rl mujoco`` trains unless a setting is given."""
+    if task.impl.batched_ppo:
+        return config
+    from distillhub.distill.settings import family_defaults
+
+    base, family = PPOConfig(), family_defaults(PPOSettings, task.family)
+    return PPOConfig(**{f: family.get(f, getattr(config, f)) if getattr(config, f) == getattr(base, f) else getattr(config, f)
+                        for f in PPO_FIELDS})
+
+
+def ppo_settings(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, config: PPOConfig,
+                 device: str = "cpu") -> PPOSettings:
+    """``distillhub rl``'s settings for one ground-truth policy: the family's defaults, ``config`` (see
+    :func:`effective_config`), ``spec`` and ``seed``, and as many epochs as ``env_steps`` needs (whole rollouts)."""
+    from distillhub.distill.settings import family_defaults
+
+    cfg = effective_config(task, config)
+    return PPOSettings(**{**family_defaults(PPOSettings, task.family), "family": task.family, "env": task.env_id,
+                          **cfg.to_dict(), "learner": str(spec), "seed": int(seed), "epochs": cfg.epochs_for(env_steps),
+                          "eval_every": 0, "threads": 1, "device": str(device)})
+
+
+def train_one(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, config: PPOConfig, episodes: int,
+              device: str = "cpu", on_epoch=None) -> PolicyResult:
+    """One policy trained by ``distillhub rl``'s PPO (:class:`~distillhub.distill.ppo.PPORun`, its settings from
+    :func:`ppo_settings`) and scored over ``episodes`` episodes with sampled actions: exactly the policy
+    ``distillhub rl FAMILY --learner SPEC --seed SEED --epochs N`` trains, without its run folder."""
+    import tempfile
+    import time
+
+    from distillhub.distill.ppo import PPORun
+
+    settings = ppo_settings(task, spec, seed, env_steps=env_steps, config=config, device=device)
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="distillhub-gt-") as tmp:
+        run = PPORun(settings, tmp)
+        try:
+            train_returns = []
+            for epoch in range(settings.epochs):
+                train_returns.append(float(run.epoch_step()["train_return"]))
+                run.epoch += 1
+                if on_epoch is not None:
+                    on_epoch(epoch + 1, settings.epochs)
+            run.evaluate(episodes, 1, int(seed))  # `episodes` copies of the policy, one episode each: every return
+        finally:
+            run.env.close()
+    returns = run.last_scores
+    return PolicyResult(spec, int(seed), float(sum(returns) / len(returns)), returns, train_returns,
+                        settings.epochs * settings.n_envs * settings.n_steps, time.perf_counter() - start)
 
 
 def shape_key(spec: LearnerSpec) -> tuple[int, int, str]:

@@ -43,13 +43,20 @@ def one_step_scores(dataset: Dataset, specs: Sequence[LearnerSpec], *, n_learner
 
 
 def random_dataset(dataset: Dataset, *, seed: int = 0) -> Dataset:
-    """``dataset``'s shape, task and inner lr with ``x`` and ``y`` drawn from a standard normal."""
+    """``dataset``'s shape, task and inner lr with ``x`` and ``y`` drawn from a standard normal. What is not
+    the instances stays the dataset's: a MuJoCo dataset's observation statistics and log-std label (without
+    them its learners could not play, and only x and y would be random anyway)."""
     g = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, 7]).generate_state(1)[0]))
     x = torch.randn(dataset.x.shape, generator=g)
     y = torch.randn(dataset.y.shape, generator=g)
-    return Dataset.from_tensors(x, y, dataset.inner_lr, dataset.task, name=f"random-like-{dataset.name.split('/')[-1]}",
-                                provenance={"algorithm": "random", "seed": seed, "shape_of": dataset.name},
-                                description="standard-normal x and y of a distilled dataset's shape (a baseline)")
+    kept = {k: v for k, v in dataset.extras.items() if k in ("obs_mean", "obs_var", "y_logstd")}
+    ds = Dataset.from_tensors(x, y, dataset.inner_lr, dataset.task, name=f"random-like-{dataset.name.split('/')[-1]}",
+                              provenance={"algorithm": "random", "seed": seed, "shape_of": dataset.name},
+                              description="standard-normal x and y of a distilled dataset's shape (a baseline)",
+                              extras=kept)
+    if "observation_normalisation" in dataset.card.meta:
+        ds.card.meta["observation_normalisation"] = dataset.card.meta["observation_normalisation"]
+    return ds
 
 
 def synflow(spec: LearnerSpec, task: Task, *, seed: int = 0, n_inits: int = 3) -> float:

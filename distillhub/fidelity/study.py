@@ -26,9 +26,9 @@ import pandas as pd
 from distillhub.dataset import Dataset
 from distillhub.errors import InvalidSettingsError, InvalidSpecError
 from distillhub.executors import Executor, get_executor
-from distillhub.fidelity.groundtruth import GT_PROTOCOL, ground_truth
+from distillhub.fidelity.groundtruth import GT_PROTOCOL, ground_truth, protocol_of
 from distillhub.fidelity.metrics import METRICS, bootstrap_metrics, noise_ceiling, rank_metrics
-from distillhub.fidelity.ppo import PPOConfig, check_trainable
+from distillhub.fidelity.ppo import PPOConfig, check_trainable, effective_config
 from distillhub.fidelity.proxies import one_step_scores, random_dataset, synflow
 from distillhub.learners.space import SearchSpace, load_space
 
@@ -107,6 +107,8 @@ class FidelityResult:
     metrics: pd.DataFrame
     archs: pd.DataFrame
     seconds: dict[str, float] = field(default_factory=dict)
+    protocol: str = GT_PROTOCOL
+    """How the ground truth was trained: ``batched-ppo-v1`` (N-D cart-pole) or ``ppo-run-v1`` (one PPORun each)."""
 
     def table(self) -> pd.DataFrame:
         """Proxies x metrics, each cell ``value [low, high]``."""
@@ -149,7 +151,7 @@ class FidelityResult:
     def notes(self) -> list[str]:
         s, p = self.settings, self.ppo
         return [
-            (f"Ground truth: PPO on {self.task} ({GT_PROTOCOL}: `distillhub rl`'s algorithm, {p.n_envs} envs x "
+            (f"Ground truth: PPO on {self.task} ({self.protocol}: `distillhub rl`'s algorithm, {p.n_envs} envs x "
              f"{p.n_steps} steps a rollout, {p.policy_epochs} epochs, minibatch {p.minibatch}, lr {p.lr:g}), "
              f"{s.ppo_steps:,} environment steps per policy, seeds 0..{s.seeds - 1}, each policy scored over "
              f"{s.gt_episodes} episodes with sampled actions; an architecture's truth is the mean over its seeds."),
@@ -191,7 +193,7 @@ class FidelityResult:
 
     def settings_dict(self) -> dict[str, Any]:
         return {"dataset": self.dataset, "task": self.task, **asdict(self.settings), "space_definition": self.space.to_dict(),
-                "ppo": self.ppo.to_dict(), "protocol": GT_PROTOCOL}
+                "ppo": self.ppo.to_dict(), "protocol": self.protocol}
 
 
 def groups_markdown(archs: pd.DataFrame) -> str:
@@ -238,6 +240,7 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
     ds = _dataset(dataset)
     task = ds.task
     check_trainable(task)
+    ppo = effective_config(task, ppo)  # MuJoCo/gym: the family's own PPO defaults where none was given
     if space.family != "mlp":
         raise InvalidSpecError(f"search space `{space.name}` holds {space.family} learners; {ds.name} is a "
                                f"{task.family} task whose learners are MLPs: use an mlp space such as `mlp`")
@@ -291,7 +294,7 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
                          "ci_high": hi, "n_archs": len(archs), "n_learners": settings.learners,
                          "n_episodes": settings.episodes, "seed": settings.seed,
                          "seconds": seconds.get("ground_truth" if key == "noise_ceiling" else key, 0.0) if i == 0 else 0.0})
-    return FidelityResult(ds.name, task.name, settings, ppo, space, pd.DataFrame(rows), archs, seconds)
+    return FidelityResult(ds.name, task.name, settings, ppo, space, pd.DataFrame(rows), archs, seconds, protocol_of(task))
 
 
 def _paired(proxy: np.ndarray, truth: np.ndarray):
