@@ -367,7 +367,7 @@ def test_group_ranking_says_which_groups_the_proxy_over_and_under_rates():
 
     from distillhub.fidelity.metrics import group_ranking
 
-    archs = pd.DataFrame({"L": [0, 0, 2, 2], "h": [np.nan, np.nan, 16, 200], "act": [None, None, "tanh", "relu"],
+    archs = pd.DataFrame({"L": [0, 0, 2, 2], "h": [np.nan, np.nan, 16, 200], "act": ["", None, "tanh", "relu"],
                           "one_step": [400.0, 300.0, 200.0, 100.0], "gt_mean": [10.0, 20.0, 30.0, 40.0]})
     g = group_ranking(archs, fields=("L", "h", "act")).set_index(["field", "value"])
     # percentile ranks: proxy 1.0, 0.75, 0.5, 0.25; truth 0.25, 0.5, 0.75, 1.0

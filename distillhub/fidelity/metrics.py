@@ -140,7 +140,7 @@ def group_ranking(archs, proxy: str = "one_step", truth: str = "gt_mean", fields
     for f in fields:
         if f not in archs.columns:
             continue
-        present = archs[f].dropna()
+        present = archs[f].where(archs[f] != "").dropna()  # a 0-layer net's activation is "" (NaN once read from CSV)
         values = present.map(functools.partial(_group_label, f))
         for value, idx in values.groupby(values, sort=True).groups.items():
             sub = archs.loc[idx]
