@@ -190,9 +190,12 @@ def test_ctrl_c_on_the_command_stops_its_helper_processes_too():
 
     if usable_cores() < 2:
         pytest.skip("auto runs in this process alone on one core")
+    # a terminal's Ctrl-C: SIGINT handled as by default, even where this test runs in the background of a script
+    # (whose children inherit SIGINT ignored, as nohup and `cmd &` leave it)
     proc = subprocess.Popen([sys.executable, "-m", "distillhub", "eval", "cartpole-2d-k3", "--dist", "lambda,xe,ortho-1,xe-1",
                              "--agents", "1000", "--episodes", "100", "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # noqa: PLW1509 - no threads here
     try:
         deadline, helpers = time.monotonic() + 120, []
         while not helpers and time.monotonic() < deadline and proc.poll() is None:
