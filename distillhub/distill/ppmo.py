@@ -87,6 +87,15 @@ def check_resume_settings(saved: dict[str, Any], mine: dict[str, Any], *, defaul
         )
 
 
+def resumed_precision(settings: Any, auto: bool, saved: dict[str, Any]) -> Any:
+    """The settings a resume runs with: under ``--precision auto`` the checkpoint's precision (what auto chose
+    when the run started, on whatever device that was); an explicit precision stays, for
+    :func:`check_resume_settings` to compare."""
+    if auto and "precision" in saved:
+        return dataclasses.replace(settings, precision=saved["precision"])
+    return settings
+
+
 def default_name(s: PPMOSettings, task: Task) -> str:
     return task.impl.dataset_name(s, task)
 
@@ -196,8 +205,7 @@ class PPMORun:
         }
 
     def load_state_dict(self, st: dict[str, Any]) -> None:
-        if self.auto_precision and "precision" in st["settings"]:
-            self.s = dataclasses.replace(self.s, precision=st["settings"]["precision"])
+        self.s = resumed_precision(self.s, self.auto_precision, st["settings"])
         check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPMOSettings))
         self.data.load(st["data"])
         self.critic.load_state_dict(st["critic"])

@@ -23,7 +23,7 @@ from distillhub.distill.common import (
     resolve_precision,
 )
 from distillhub.distill.policies import learner_family, make_critic
-from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, task_of
+from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, resumed_precision, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
 from distillhub.distill.settings import PPOSettings, field_defaults
 from distillhub.envs.training import make_train_env
@@ -74,8 +74,7 @@ class PPORun:
     def load_state_dict(self, st: dict[str, Any]) -> None:
         # how often the policy is scored may change: a periodic evaluation plays copies of the policy on its own
         # generator and a frozen copy of the normaliser, so it never changes the training
-        if self.auto_precision and "precision" in st["settings"]:
-            self.s = dataclasses.replace(self.s, precision=st["settings"]["precision"])
+        self.s = resumed_precision(self.s, self.auto_precision, st["settings"])
         check_resume_settings(st["settings"], dataclasses.asdict(self.s), defaults=field_defaults(PPOSettings),
                               changeable=frozenset({"eval_every"}))
         with torch.no_grad():
@@ -124,6 +123,11 @@ class PPORun:
     def evaluate(self, n_copies: int, n_episodes: int, seed: int) -> dict[str, Any]:
         """``n_copies`` copies of the current policy, ``n_episodes`` episodes each, actions sampled, on the run's
         device with the episode generator there (as the evaluator's cells: a CUDA run draws other episodes)."""
+        scores = self.scores(n_copies, n_episodes, seed).double().cpu().numpy()
+        return {"n_learners": n_copies, "n_episodes": n_episodes, "seed": seed, **summarize(scores, seed=seed)}
+
+    def scores(self, n_copies: int, n_episodes: int, seed: int) -> torch.Tensor:
+        """:meth:`evaluate`'s scores, one per copy (the mean of its episodes)."""
         g = torch.Generator(device=self.device).manual_seed(cell_seeds(seed)[1])
         task = self.task
         extra: dict[str, Any] = {}
@@ -143,11 +147,8 @@ class PPORun:
             else:
                 policy = task.impl.policy_copies(self.spec, params, n_copies)
 
-            scores = score_policies(policy, task, n_copies, n_episodes, generator=g, device=self.device,
-                                    max_steps=self.s.eval_max_steps or None, **extra)
-        self.last_scores = scores.double().cpu().flatten().tolist()  # each episode's return, for the caller who wants them
-        return {"n_learners": n_copies, "n_episodes": n_episodes, "seed": seed,
-                **summarize(scores.double().cpu().numpy(), seed=seed)}
+            return score_policies(policy, task, n_copies, n_episodes, generator=g, device=self.device,
+                                  max_steps=self.s.eval_max_steps or None, **extra)
 
     def checkpoint(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)

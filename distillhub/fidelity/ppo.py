@@ -212,10 +212,10 @@ def train_one(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, confi
                 run.epoch += 1
                 if on_epoch is not None:
                     on_epoch(epoch + 1, settings.epochs)
-            run.evaluate(episodes, 1, int(seed))  # `episodes` copies of the policy, one episode each: every return
+            # `episodes` copies of the policy, one episode each: every episode's return
+            returns = run.scores(episodes, 1, int(seed)).double().cpu().flatten().tolist()
         finally:
             run.env.close()
-    returns = run.last_scores
     return PolicyResult(spec, int(seed), float(sum(returns) / len(returns)), returns, train_returns,
                         settings.epochs * settings.n_envs * settings.n_steps, time.perf_counter() - start)
 
