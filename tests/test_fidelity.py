@@ -20,8 +20,9 @@ import yaml
 
 import distillhub as dh
 from distillhub.cli import main
-from distillhub.envs.tasks import cartpole_task
+from distillhub.envs.tasks import Task, cartpole_task
 from distillhub.errors import DistillhubError, InvalidSettingsError, InvalidSpecError, UnsupportedTaskError
+from distillhub.families import TaskFamily, register_family
 from distillhub.fidelity.groundtruth import cache_dir, ground_truth
 from distillhub.fidelity.metrics import METRICS, bootstrap_metrics, noise_ceiling, rank_metrics, seed_splits
 from distillhub.fidelity.ppo import BatchedPPO, PPOConfig, train_policies
@@ -253,11 +254,53 @@ def test_bad_ppo_settings(kw):
         PPOConfig(**kw)
 
 
-def test_no_rl_trainer_for_atari():
-    from distillhub.envs.tasks import atari_task
+class _NoTrainer(TaskFamily):
+    """A registered family that can name its task but has no training environment (no ``train_env``)."""
 
-    with pytest.raises(UnsupportedTaskError, match="hours of CPU"):
-        ground_truth(atari_task("Pong", "gymnasium"), [LearnerSpec()], seeds=1, env_steps=10)
+    name = "toy-no-rl"
+
+    def task_for_env(self, env_id):
+        return TOY_TASK if env_id == TOY_TASK.env_id else None
+
+
+TOY_TASK = Task(name="toy-no-rl", env_id="ToyNoRL-v0", obs_shape=(3,), n_actions=2, family="toy-no-rl")
+
+
+@pytest.fixture
+def no_trainer_family():
+    from distillhub import families as registry
+
+    register_family(_NoTrainer)
+    try:
+        yield TOY_TASK
+    finally:
+        registry._REGISTRY.pop(_NoTrainer.name)
+
+
+def test_no_rl_trainer_for_a_family_without_a_training_environment(no_trainer_family):
+    with pytest.raises(UnsupportedTaskError, match="no RL trainer"):
+        ground_truth(no_trainer_family, [LearnerSpec()], seeds=1, env_steps=10)
+
+
+ATARI_TINY = PPOConfig(n_envs=2, n_steps=16, minibatch=16, policy_epochs=1)
+
+
+def test_an_atari_ground_truth_policy_trains_and_plays_its_own_game(isolated_cache):
+    """Atari's ground truth is one ``distillhub rl atari`` run per policy: the settings name the dataset's game
+    (not the settings' default, Pong), and the policy is scored in that game."""
+    from distillhub.distill.ppmo import task_of
+    from distillhub.envs.tasks import atari_task
+    from distillhub.fidelity.ppo import ppo_settings, train_one
+
+    task, spec = atari_task("Centipede"), LearnerSpec.parse("nature_cnn(act=tanh,init=xavier)")
+    s = ppo_settings(task, spec, 1, env_steps=32, config=ATARI_TINY)
+    assert (s.family, s.game, s.epochs, task_of(s).name) == ("atari", "Centipede", 1, "centipede")
+    one = train_one(task, spec, 1, env_steps=32, config=ATARI_TINY, episodes=1)
+    assert one.env_steps == 32 and len(one.returns) == 1
+    assert one.score > 21  # a Centipede score: a Pong episode ends within -21..21
+    gt = ground_truth(task, [spec], seeds=[1], env_steps=32, config=ATARI_TINY, episodes=1)
+    assert gt["score"].tolist() == [one.score] and not gt["cached"].any()
+    assert ground_truth(task, [spec], seeds=[1], env_steps=32, config=ATARI_TINY, episodes=1)["cached"].all()
 
 
 MUJOCO_TINY = PPOConfig(n_envs=2, n_steps=50, minibatch=50, policy_epochs=1)
@@ -474,16 +517,27 @@ def test_cli_bad_input_one_line_exit_2(args, match, tmp_path, capsys):
     assert err.count("\n") == 1 and err.startswith("distillhub fidelity: error:") and match in err
 
 
-def test_cli_dataset_without_rl_trainer(tmp_path, capsys):
+def test_cli_dataset_without_rl_trainer(tmp_path, capsys, no_trainer_family):
+    from distillhub.dataset import Dataset
+
+    ds = Dataset.from_tensors(torch.rand(3, 3), torch.randn(3, 2), 0.02, no_trainer_family, name="toy-k3",
+                              provenance={"kind": "distilled", "algorithm": "ppmo"})
+    ds.save(tmp_path / "toy")
+    assert main(["fidelity", str(tmp_path / "toy"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "toy-no-rl" in err and "no RL trainer" in err
+
+
+def test_an_atari_study_takes_the_cnn_space_and_refuses_the_mlp_one(tmp_path, capsys):
     from distillhub.dataset import Dataset
     from distillhub.envs.tasks import atari_task
 
     ds = Dataset.from_tensors(torch.rand(4, 4, 84, 84), torch.randn(4, 6), 0.02, atari_task("Pong", "gymnasium"),
                               name="pong-k4", provenance={"kind": "distilled", "algorithm": "ppmo"})
     ds.save(tmp_path / "pong")
-    assert main(["fidelity", str(tmp_path / "pong"), "--space", "nature-cnn", "--no-progress"]) == 2
+    assert main(["fidelity", str(tmp_path / "pong"), "--space", "mlp", "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "atari" in err and "hours of CPU" in err
+    assert err.count("\n") == 1 and "nature-cnn" in err
 
 
 def test_table_fidelity_kind(tmp_path, capsys):

@@ -162,10 +162,11 @@ class PPMORun:
             raise DistillhubError("--critic encoder needs an encoder: pass --encoder-level 1..4 (or --critic separate)")
         self.critic = (EncoderCritic(self.data.encoder, s.encoder_level, self.g) if self.shared_critic else
                        make_critic(task, self.g)).to(self.device)
-        groups: list[Any] = self.data.parameters()
-        if s.inner_lr_lr:  # the inner lr on its own, slower step (Adam moves a lone scalar at its full lr)
-            groups = [{"params": [p for p in groups if p is not self.data.inner_lr]},
-                      {"params": [self.data.inner_lr], "lr": s.inner_lr_lr}]
+        own = {"inner_lr": (self.data.inner_lr, s.inner_lr_lr), "y": (self.data.y, s.label_lr)}
+        own = {key: (p, lr) for key, (p, lr) in own.items() if lr}  # the inner lr, the labels: their own steps
+        taken = {id(p) for p, _ in own.values()}
+        groups: list[Any] = [{"params": [p for p in self.data.parameters() if id(p) not in taken]}]
+        groups += [{"params": [p], "lr": lr} for p, lr in own.values()]
         self.opt_data = torch.optim.Adam(groups, lr=s.lr, eps=s.adam_eps)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=s.lr, eps=s.adam_eps)
         self.obs = self.env.reset(self.g)

@@ -111,6 +111,11 @@ class PPMOSettings(_Common):
     scalar by about its full lr every update whatever the gradient's size, so 16 updates a meta-epoch at
     2.5e-4 can drive the inner lr from 0.02 to its floor in under 100 meta-epochs while the labels are
     still noise (seen on InvertedDoublePendulum); a smaller rate gives the labels time to become useful."""
+    label_lr: float = 0.0
+    """Adam learning rate of the labels y alone (0: --lr, like the rest of the dataset). With MSE labels a
+    policy's logits are about 2 * inner_lr / k times the labels, so a policy sharpens only as fast as Adam
+    moves y, about --lr per update: at 2.5e-4, thousands of meta-epochs on Atari. A larger rate lets the
+    labels commit to the actions that pay (Centipede: its fire actions) within a CPU budget."""
     x_init: str = "normal"
     """Initial x: 'normal' (standard normal) or 'states' (real environment states)."""
     encoder_level: int = 0

@@ -79,6 +79,9 @@ class AtariFamily(TaskFamily):
         game = {g.lower(): g for g in ATARI_ACTIONS}.get(settings.game.lower(), settings.game)
         return atari_task(game, "gymnasium")
 
+    def settings_for_task(self, task):
+        return {"game": game_of(task)}
+
     def known_names(self) -> list[str]:
         return [g.lower() for g in ATARI_ACTIONS]
 

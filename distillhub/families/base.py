@@ -69,6 +69,10 @@ class TaskFamily:
         """The task a run's settings name (``dims`` / ``game`` / ``env``)."""
         raise NotImplementedError
 
+    def settings_for_task(self, task: Task) -> dict[str, Any]:
+        """The run settings that name ``task`` (the inverse of :meth:`task_from_settings`): ``env`` by default."""
+        return {"env": task.env_id}
+
     def known_names(self) -> list[str]:
         """Short task names for did-you-mean suggestions."""
         return []

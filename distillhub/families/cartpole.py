@@ -51,6 +51,9 @@ class CartPoleFamily(TaskFamily):
     def task_from_settings(self, settings):
         return cartpole_task(settings.dims)
 
+    def settings_for_task(self, task):
+        return {"dims": int(task.env_kwargs["dims"])}
+
     def known_names(self) -> list[str]:
         return [f"cartpole-{n}d" for n in range(1, 6)]
 

@@ -55,6 +55,7 @@ __all__ = [
     "UnsupportedTaskError",
     "check_trainable",
     "effective_config",
+    "one_by_one",
     "ppo_settings",
     "shape_key",
     "train_one",
@@ -149,19 +150,24 @@ class PolicyResult:
     params: Params | None = None
 
 
-ONE_BY_ONE_FAMILIES = ("mujoco", "gym")
-"""Families whose ground truth is ``distillhub rl``'s PPO run once per policy (:func:`train_one`): flat
-observations, so one policy's run takes minutes on a CPU core. N-D cart-pole trains hundreds at once
-(:class:`BatchedPPO`)."""
+def one_by_one(task: Task) -> bool:
+    """Whether ``task``'s ground truth is ``distillhub rl``'s PPO run once per policy (:func:`train_one`): every
+    family with a training environment but no batched trainer (MuJoCo, gym, Atari, a registered family). N-D
+    cart-pole trains hundreds at once (:class:`BatchedPPO`). On Atari one policy costs minutes of CPU per 10k
+    environment steps (its CNN), so a CPU study there is small: few architectures, a short budget."""
+    from distillhub.families.base import TaskFamily
+
+    return not task.impl.batched_ppo and type(task.impl).train_env is not TaskFamily.train_env
 
 
 def check_trainable(task: Task) -> None:
-    """Refuse, in one line, a task this module has no PPO ground truth for (Atari)."""
-    if not (task.impl.batched_ppo or task.family in ONE_BY_ONE_FAMILIES):
+    """Refuse, in one line, a task this module has no PPO ground truth for: a family without a training
+    environment (``train_env``), which ``distillhub rl`` cannot train either."""
+    if not (task.impl.batched_ppo or one_by_one(task)):
         raise UnsupportedTaskError(
-            f"{task.label} is a{'n' if task.family[0] in 'aeiou' else ''} {task.family} task: ground truth by PPO is "
-            "implemented for N-D cart-pole (batched) and MuJoCo and gym tasks (one policy at a time); one Atari "
-            "policy's PPO run is hours of CPU, so this study cannot rank its architectures by RL"
+            f"{task.label} is a{'n' if task.family[0] in 'aeiou' else ''} {task.family} task, and its family has no "
+            "RL trainer (no train_env), so this study cannot rank its architectures by RL: give its family a "
+            "train_env (see distillhub/families/base.py) or study a cart-pole, MuJoCo, gym or Atari dataset"
         )
 
 
@@ -183,12 +189,18 @@ def ppo_settings(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, co
                  device: str = "cpu") -> PPOSettings:
     """``distillhub rl``'s settings for one ground-truth policy: the family's defaults, ``config`` (see
     :func:`effective_config`), ``spec`` and ``seed``, and as many epochs as ``env_steps`` needs (whole rollouts)."""
+    from distillhub.distill.ppmo import task_of
     from distillhub.distill.settings import family_defaults
 
     cfg = effective_config(task, config)
-    return PPOSettings(**{**family_defaults(PPOSettings, task.family), "family": task.family, "env": task.env_id,
-                          **cfg.to_dict(), "learner": str(spec), "seed": int(seed), "epochs": cfg.epochs_for(env_steps),
-                          "eval_every": 0, "threads": 1, "device": str(device)})
+    s = PPOSettings(**{**family_defaults(PPOSettings, task.family), "family": task.family,
+                       **task.impl.settings_for_task(task), **cfg.to_dict(), "learner": str(spec), "seed": int(seed),
+                       "epochs": cfg.epochs_for(env_steps), "eval_every": 0, "threads": 1, "device": str(device)})
+    trains = task_of(s)
+    if (trains.name, trains.env_id) != (task.name, task.env_id):  # (Atari trains through its own pipeline)
+        raise UnsupportedTaskError(f"{task.label}: its family's settings_for_task names {trains.label} instead; "
+                                   "its ground truth would train on another environment")
+    return s
 
 
 def train_one(task: Task, spec: LearnerSpec, seed: int, *, env_steps: int, config: PPOConfig, episodes: int,

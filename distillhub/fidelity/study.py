@@ -53,8 +53,9 @@ METRIC_LABELS = {
 class FidelitySettings:
     """A fidelity study's settings (``distillhub fidelity --help`` lists them with these docstrings)."""
 
-    space: str = "mlp"
-    """Search space: a built-in name (mlp, nature-cnn) or a YAML file (see distillhub/learners/space.py)."""
+    space: str = ""
+    """Search space: a built-in name (mlp, nature-cnn) or a YAML file (see distillhub/learners/space.py); empty:
+    the built-in space of the dataset's learners (nature-cnn on Atari, mlp elsewhere)."""
     n_archs: int = 200
     """Distinct architectures sampled from the space."""
     space_seed: int = 0
@@ -236,14 +237,19 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
     from distillhub.limits import check_device
 
     check_device(settings.device)  # `cuda` without CUDA: one line, before anything runs
-    space = load_space(settings.space)  # a bad space fails before any dataset is loaded
+    space = load_space(settings.space) if settings.space else None  # a bad space fails before any dataset loads
     ds = _dataset(dataset)
     task = ds.task
     check_trainable(task)
     ppo = effective_config(task, ppo)  # MuJoCo/gym: the family's own PPO defaults where none was given
-    if space.family != "mlp":
+    arch = task.impl.learner_arch
+    if space is None:
+        space = load_space("nature-cnn" if arch == "nature_cnn" else "mlp")
+        settings = replace(settings, space=space.name)
+    if space.family != arch:
         raise InvalidSpecError(f"search space `{space.name}` holds {space.family} learners; {ds.name} is a "
-                               f"{task.family} task whose learners are MLPs: use an mlp space such as `mlp`")
+                               f"{task.family} task whose learners are {arch}: use a {arch} space such as "
+                               f"`{'nature-cnn' if arch == 'nature_cnn' else 'mlp'}`")
     specs = space.sample(settings.n_archs, settings.space_seed)
     seconds: dict[str, float] = {}
 
@@ -269,7 +275,9 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
     seconds["synflow"] = time.perf_counter() - t0
 
     archs = pd.DataFrame({
-        "spec": [str(s) for s in specs], "L": [s.L for s in specs], "h": [s.h if s.L else np.nan for s in specs],
+        # a CNN of the nature_cnn space has alpha_a's fixed shape: no depth or width to group by
+        "spec": [str(s) for s in specs], "L": [s.L if s.family == "mlp" else np.nan for s in specs],
+        "h": [s.h if s.L and s.family == "mlp" else np.nan for s in specs],
         "act": [s.act if s.L else "" for s in specs], "init": [s.init for s in specs],
         "out_gain": [s.output_gain for s in specs],
         "n_params": [s.n_params(task.obs_dim, task.n_actions) for s in specs],
