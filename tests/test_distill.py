@@ -150,3 +150,23 @@ def test_checkpoint_from_before_a_setting_existed_resumes_at_its_default():
         check_resume_settings(saved, {**mine, "reward_clip": 1.0}, defaults=field_defaults(PPMOSettings))
     with pytest.raises(DistillhubError, match="seed"):
         check_resume_settings({**saved, "seed": 5}, mine, defaults=field_defaults(PPMOSettings))
+
+
+def test_the_labels_take_their_own_adam_rate(tmp_path):
+    """``--label-lr``: Adam's first step moves each element by about its group's rate, so after one update
+    every label moved by about label_lr while x and the inner lr moved by at most --lr."""
+    from distillhub.distill.ppmo import PPMORun
+    from distillhub.distill.settings import PPMOSettings
+
+    s = PPMOSettings(family="cartpole", dims=1, n_envs=4, n_steps=16, minibatch=64, policy_epochs=1, lr=1e-4,
+                     label_lr=1e-2, seed=3)
+    run = PPMORun(s, tmp_path)
+    x0, y0, lr0 = (t.detach().clone() for t in (run.data.x, run.data.y, run.data.inner_lr))
+    rates = sorted(g["lr"] for g in run.opt_data.param_groups)
+    assert rates == [1e-4, 1e-2]
+    run.meta_epoch()  # 64 transitions, one minibatch: one Adam step
+    dy, dx = (run.data.y.detach() - y0).abs(), (run.data.x.detach() - x0).abs()
+    assert 5e-3 < float(dy.max()) <= 1e-2 * 1.001 and float(dy.median()) > 1e-3
+    assert float(dx.max()) <= 1e-4 * 1.001 and abs(float(run.data.inner_lr.detach() - lr0)) <= 1e-4 * 1.001
+    plain = PPMORun(PPMOSettings(**{**s.__dict__, "label_lr": 0.0}), tmp_path / "plain")
+    assert [len(g["params"]) for g in plain.opt_data.param_groups] == [len(list(plain.data.parameters()))]
