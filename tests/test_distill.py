@@ -170,3 +170,16 @@ def test_the_labels_take_their_own_adam_rate(tmp_path):
     assert float(dx.max()) <= 1e-4 * 1.001 and abs(float(run.data.inner_lr.detach() - lr0)) <= 1e-4 * 1.001
     plain = PPMORun(PPMOSettings(**{**s.__dict__, "label_lr": 0.0}), tmp_path / "plain")
     assert [len(g["params"]) for g in plain.opt_data.param_groups] == [len(list(plain.data.parameters()))]
+
+
+def test_labels_may_start_at_zero_and_the_draws_after_them_stay_put(tmp_path):
+    from distillhub.distill.ppmo import PPMORun
+    from distillhub.distill.settings import PPMOSettings
+    from distillhub.errors import DistillhubError
+
+    s = PPMOSettings(family="cartpole", dims=1, n_envs=4, n_steps=16, seed=3)
+    normal, zeros = PPMORun(s, tmp_path / "n"), PPMORun(PPMOSettings(**{**s.__dict__, "y_init": "zeros"}), tmp_path / "z")
+    assert not zeros.data.y.detach().any() and normal.data.y.detach().abs().sum() > 0
+    assert torch.equal(normal.data.x.detach(), zeros.data.x.detach()) and torch.equal(normal.g.get_state(), zeros.g.get_state())
+    with pytest.raises(DistillhubError, match="--y-init must be"):
+        PPMORun(PPMOSettings(**{**s.__dict__, "y_init": "ones"}), tmp_path / "bad")

@@ -146,7 +146,11 @@ class PPMORun:
         self.g = torch.Generator().manual_seed(s.seed)
         self.env = make_train_env(task, s.n_envs)
         x0 = self._initial_x()
-        y0 = torch.randn(s.k, task.n_actions, generator=self.g)
+        if s.y_init not in ("normal", "zeros"):
+            raise DistillhubError(f"--y-init must be 'normal' or 'zeros', got {s.y_init!r}")
+        y0 = torch.randn(s.k, task.n_actions, generator=self.g)  # drawn either way: the draws after it stay put
+        if s.y_init == "zeros":
+            y0.zero_()
         cont = task.action_space == "continuous"
         self.data = DistilledData(
             torch.nn.Parameter(x0), torch.nn.Parameter(y0), torch.nn.Parameter(torch.tensor(float(s.inner_lr))),

@@ -113,11 +113,14 @@ class PPMOSettings(_Common):
     still noise (seen on InvertedDoublePendulum); a smaller rate gives the labels time to become useful."""
     label_lr: float = 0.0
     """Adam learning rate of the labels y alone (0: --lr, like the rest of the dataset). With MSE labels a
-    policy's logits are about 2 * inner_lr / k times the labels, so a policy sharpens only as fast as Adam
+    policy's logits are about 2 * inner_lr / (k * A) times the labels (times feature dot products), so a policy sharpens only as fast as Adam
     moves y, about --lr per update: at 2.5e-4, thousands of meta-epochs on Atari. A larger rate lets the
     labels commit to the actions that pay (Centipede: its fire actions) within a CPU budget."""
     x_init: str = "normal"
     """Initial x: 'normal' (standard normal) or 'states' (real environment states)."""
+    y_init: str = "normal"
+    """Initial labels y: 'normal' (standard normal) or 'zeros' (the first learners are uniform policies: no
+    random action preferences to unlearn before the useful ones grow)."""
     encoder_level: int = 0
     """Atari: layers [0, l) of alpha_a form an encoder distilled with the dataset (0: full distillation)."""
     init_from: str = ""
