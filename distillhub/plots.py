@@ -595,22 +595,28 @@ def table_plot_from_results(exp, out_dir: str | os.PathLike) -> Path | None:
 def fidelity_figure(archs: pd.DataFrame, *, x: str = "one_step", y: str = "gt_mean", title: str = "") -> Figure:
     """A fidelity study's scatter: each architecture's proxy score (``x``, the one-step score) against
     its RL return (``y``, the mean over PPO seeds, whiskers their spread across seeds), coloured by depth
-    ``L`` (Okabe-Ito), with Spearman's rho in the title (``title`` goes above it)."""
+    ``L`` (Okabe-Ito; by activation where the space has one shape, as ``nature-cnn``), with Spearman's rho in the title (``title`` goes above it)."""
     from scipy import stats as sstats
 
     fig = _figure(WIDTH_IN, 5.2)
     ax = fig.add_subplot()
-    depths = sorted(int(v) for v in archs["L"].unique())
-    for L in depths:  # one colour per depth, the same in every study
-        sub = archs[archs["L"] == L]
+    by_depth = bool(archs["L"].notna().any())  # a CNN space (alpha_a's one shape) has no depth: colour by activation
+    groups: list[tuple[int, str, pd.DataFrame]] = []  # (colour, label, rows): one colour per depth in every study
+    if by_depth:
+        for L in sorted(int(v) for v in archs["L"].dropna().unique()):
+            groups.append((L, f"L = {L}" + (" (linear)" if L == 0 else ""), archs[archs["L"] == L]))
+    else:
+        acts = archs["act"].fillna("").astype(str)
+        groups = [(i, a, archs[acts == a]) for i, a in enumerate(sorted(acts.unique()))]
+    for colour, label, sub in groups:
         err = sub["gt_std"] if "gt_std" in sub.columns else None
-        ax.errorbar(sub[x], sub[y], yerr=err, fmt="o", ms=4, color=OKABE_ITO[L % len(OKABE_ITO)], alpha=0.85,
-                    elinewidth=0.6, capsize=0, label=f"L = {L}" + (" (linear)" if L == 0 else ""))
+        ax.errorbar(sub[x], sub[y], yerr=err, fmt="o", ms=4, color=OKABE_ITO[colour % len(OKABE_ITO)], alpha=0.85,
+                    elinewidth=0.6, capsize=0, label=label)
     rho = sstats.spearmanr(archs[x], archs[y]).statistic if len(archs) > 2 else float("nan")
     ax.set_xlabel({"one_step": "one-step score (mean over learners)"}.get(x, x), fontsize=_FONT)
     ax.set_ylabel("RL return after PPO (mean over seeds; whiskers: std)" if y == "gt_mean" else y, fontsize=_FONT)
     _style(ax, grid_axis="both")
-    ax.legend(title="hidden layers", fontsize=_FONT - 1, title_fontsize=_FONT - 1, frameon=False, loc="best")
+    ax.legend(title="hidden layers" if by_depth else "activation", fontsize=_FONT - 1, title_fontsize=_FONT - 1, frameon=False, loc="best")
     head = f"Spearman rho = {rho:.2f} over {len(archs)} architectures"
     fig.suptitle((_wrap(title, 110) + "\n" if title else "") + head, fontsize=_FONT + 1)
     return fig

@@ -279,3 +279,20 @@ def test_pull_of_a_card_whose_repo_lacks_the_preview_still_works(hub):
     rev = hub.commit_files("t/no-png", {f: (bundled / f).read_bytes() for f in ("dataset.safetensors", "README.md")})
     ds = pull(f"hf://t/no-png@{rev}", progress=False)
     assert ds.k == 3 and not (ds.path / PREVIEW_FILE).exists()
+
+
+def test_a_fidelity_scatter_of_a_cnn_space_colours_by_activation():
+    """alpha_a has one shape, so a nature-cnn study's architectures have no depth (NaN): the scatter groups
+    them by activation instead of failing on the missing depth."""
+    import numpy as np
+    import pandas as pd
+
+    from distillhub.plots import fidelity_figure
+
+    archs = pd.DataFrame({"L": [np.nan] * 4, "act": ["relu", "tanh", "relu", "elu"], "one_step": [1.0, 2.0, 3.0, 4.0],
+                          "gt_mean": [4.0, 3.0, 2.0, 1.0], "gt_std": [0.1] * 4})
+    legend = fidelity_figure(archs).axes[0].get_legend()
+    assert legend.get_title().get_text() == "activation"
+    assert [t.get_text() for t in legend.get_texts()] == ["elu", "relu", "tanh"]
+    mlp = fidelity_figure(archs.assign(L=[0, 1, 1, 2])).axes[0].get_legend()
+    assert [t.get_text() for t in mlp.get_texts()] == ["L = 0 (linear)", "L = 1", "L = 2"]
