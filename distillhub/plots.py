@@ -595,7 +595,8 @@ def table_plot_from_results(exp, out_dir: str | os.PathLike) -> Path | None:
 def fidelity_figure(archs: pd.DataFrame, *, x: str = "one_step", y: str = "gt_mean", title: str = "") -> Figure:
     """A fidelity study's scatter: each architecture's proxy score (``x``, the one-step score) against
     its RL return (``y``, the mean over PPO seeds, whiskers their spread across seeds), coloured by depth
-    ``L`` (Okabe-Ito; by activation where the space has one shape, as ``nature-cnn``), with Spearman's rho in the title (``title`` goes above it)."""
+    ``L`` (Okabe-Ito; by activation where the space has one shape, as ``nature-cnn``), with Spearman's rho
+    in the title (``title`` goes above it)."""
     from scipy import stats as sstats
 
     fig = _figure(WIDTH_IN, 5.2)
@@ -616,7 +617,8 @@ def fidelity_figure(archs: pd.DataFrame, *, x: str = "one_step", y: str = "gt_me
     ax.set_xlabel({"one_step": "one-step score (mean over learners)"}.get(x, x), fontsize=_FONT)
     ax.set_ylabel("RL return after PPO (mean over seeds; whiskers: std)" if y == "gt_mean" else y, fontsize=_FONT)
     _style(ax, grid_axis="both")
-    ax.legend(title="hidden layers" if by_depth else "activation", fontsize=_FONT - 1, title_fontsize=_FONT - 1, frameon=False, loc="best")
+    ax.legend(title="hidden layers" if by_depth else "activation", fontsize=_FONT - 1, title_fontsize=_FONT - 1,
+              frameon=False, loc="best")
     head = f"Spearman rho = {rho:.2f} over {len(archs)} architectures"
     fig.suptitle((_wrap(title, 110) + "\n" if title else "") + head, fontsize=_FONT + 1)
     return fig

@@ -113,9 +113,10 @@ class PPMOSettings(_Common):
     still noise (seen on InvertedDoublePendulum); a smaller rate gives the labels time to become useful."""
     label_lr: float = 0.0
     """Adam learning rate of the labels y alone (0: --lr, like the rest of the dataset). With MSE labels a
-    policy's logits are about 2 * inner_lr / (k * A) times the labels (times feature dot products), so a policy sharpens only as fast as Adam
-    moves y, about --lr per update: at 2.5e-4, thousands of meta-epochs on Atari. A larger rate lets the
-    labels commit to the actions that pay (Centipede: its fire actions) within a CPU budget."""
+    policy's logits are about 2 * inner_lr / (k * A) times the labels (times feature dot products), so a
+    policy sharpens only as fast as Adam moves y, about --lr per update: at 2.5e-4, thousands of meta-epochs
+    on Atari. A larger rate lets the labels commit sooner to the actions that pay (Centipede: its fire
+    actions), though the noise in their gradient grows with it."""
     x_init: str = "normal"
     """Initial x: 'normal' (standard normal) or 'states' (real environment states)."""
     y_init: str = "normal"
