@@ -166,11 +166,10 @@ class PPMORun:
             raise DistillhubError("--critic encoder needs an encoder: pass --encoder-level 1..4 (or --critic separate)")
         self.critic = (EncoderCritic(self.data.encoder, s.encoder_level, self.g) if self.shared_critic else
                        make_critic(task, self.g)).to(self.device)
-        own = {"inner_lr": (self.data.inner_lr, s.inner_lr_lr), "y": (self.data.y, s.label_lr)}
-        own = {key: (p, lr) for key, (p, lr) in own.items() if lr}  # the inner lr, the labels: their own steps
-        taken = {id(p) for p, _ in own.values()}
-        groups: list[Any] = [{"params": [p for p in self.data.parameters() if id(p) not in taken]}]
-        groups += [{"params": [p], "lr": lr} for p, lr in own.values()]
+        # the inner lr and the labels take their own Adam rates where given (after the rest: old checkpoints load)
+        own = [(p, lr) for p, lr in ((self.data.inner_lr, s.inner_lr_lr), (self.data.y, s.label_lr)) if lr]
+        rest = [p for p in self.data.parameters() if all(p is not q for q, _ in own)]
+        groups: list[Any] = [{"params": rest}, *({"params": [p], "lr": lr} for p, lr in own)]
         self.opt_data = torch.optim.Adam(groups, lr=s.lr, eps=s.adam_eps)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=s.lr, eps=s.adam_eps)
         self.obs = self.env.reset(self.g)
