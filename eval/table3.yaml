@@ -9,6 +9,8 @@ runs:
   - {label: "Centipede PPMO l=4", run: distillation/centipede-k10-l4}
   - {label: "Centipede PPMO l=4, inner lr 3", run: distillation/centipede-k10-l4-lr3}
   - {label: "Centipede PPMO l=4, inner lr 10, labels from 0 (float32, CPU without native bfloat16)", run: distillation/centipede-k10-l4-zeros}
+  - {label: "Centipede PPMO l=4, inner lr 10, labels from 0, label lr 2e-2 (float32)", run: distillation/centipede-k10-l4-llr2e-2}
+  - {label: "Centipede RL (PPO, alpha_a, float32)", run: distillation/ppo-centipede}
   - {label: "Space Invaders PPMO l=4, k=10, inner lr 3", run: distillation/spaceinvaders-k10-l4-lr3}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
