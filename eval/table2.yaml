@@ -4,7 +4,7 @@
 # episode on the card's gymnasium pipeline, raw score); the random agent is evaluated here. The
 # "epochs to convergence" rows are read from the runs' curves.
 kind: comparison
-title: "Table 2: Atari encoder rollback distilled on a 2-core CPU (one core per run; mean ± std across learners x 1 episode: 16 learners, 8 for the inner-lr-3 runs, see the notes)"
+title: "Table 2: Atari encoder rollback distilled on a 2-core CPU (one core per run; mean ± std across learners x 1 episode: 16 learners, 8 for the PPMO runs from inner lr 3 on and for Pong, see the notes)"
 columns: [random agent, RL, l=4, l=3, l=2, l=1, full]
 convergence: true
 n_learners: 16
