@@ -10,8 +10,10 @@ runs:
   - {label: "Centipede PPMO l=4, inner lr 3", run: distillation/centipede-k10-l4-lr3}
   - {label: "Centipede PPMO l=4, inner lr 10, labels from 0 (float32, CPU without native bfloat16)", run: distillation/centipede-k10-l4-zeros}
   - {label: "Centipede PPMO l=4, inner lr 10, labels from 0, label lr 2e-2 (float32)", run: distillation/centipede-k10-l4-llr2e-2}
+  - {label: "Centipede PPMO l=4, label lr 2e-2, no entropy bonus (float32)", run: distillation/centipede-k10-l4-ent0}
   - {label: "Centipede RL (PPO, alpha_a, float32)", run: distillation/ppo-centipede}
   - {label: "Space Invaders PPMO l=4, k=10, inner lr 3", run: distillation/spaceinvaders-k10-l4-lr3}
+  - {label: "Space Invaders PPMO l=4, k=10, label lr 2e-2, entropy 0.003, Adam eps 1e-8 (float32)", run: distillation/spaceinvaders-k10-l4-ent3e-3}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
   - {label: "Pong PPMO l=3", run: distillation/atari-pong-k4-l3}
