@@ -168,11 +168,11 @@ class _Scripted:
 def test_reward_clip_trains_on_clipped_rewards_and_tracks_the_raw_score():
     from distillhub.distill.common import EpisodeTracker, collect_rollout
 
-    def rollout(clip: float):
+    def rollout(clip: float, scale: float = 1.0):
         tracker = EpisodeTracker(2)
         roll, _ = collect_rollout(lambda o: torch.zeros(2, 4), lambda o: torch.zeros(2, 1), _Scripted(), torch.zeros(2, 3),
                                   6, torch.Generator().manual_seed(0), tracker, gamma=1.0, gae_lambda=1.0,
-                                  reward_clip=clip)
+                                  reward_clip=clip, reward_scale=scale)
         return roll, tracker
 
     raw, raw_tracker = rollout(0.0)
@@ -181,6 +181,23 @@ def test_reward_clip_trains_on_clipped_rewards_and_tracks_the_raw_score():
     assert float(raw.returns[0, 0]) == 750.0 and float(clipped.returns[0, 0]) == 3.0
     assert float(clipped.returns[0, 1]) == -6.0  # slot 1 never ends: six clipped rewards of -1
     assert raw_tracker.mean == clipped_tracker.mean == 750.0  # the tracker counts the game score
+    # --reward-scale multiplies first, then --reward-clip bounds: 250 * 0.01 = 2.5 a step unclipped, 1 clipped
+    scaled, scaled_tracker = rollout(0.0, 0.01)
+    assert float(scaled.returns[0, 0]) == pytest.approx(7.5) and float(scaled.returns[0, 1]) == pytest.approx(-0.42)
+    both, _ = rollout(1.0, 0.01)
+    assert float(both.returns[0, 0]) == 3.0 and float(both.returns[0, 1]) == pytest.approx(-0.42)
+    assert scaled_tracker.mean == 750.0
+
+
+@pytest.mark.parametrize("flag, value", [("reward_scale", 0.0), ("reward_scale", -1.0), ("reward_scale", float("nan")),
+                                         ("reward_clip", -1.0)])
+def test_a_reward_transform_that_trains_on_nothing_is_refused_before_any_environment(tmp_path, flag, value):
+    import dataclasses
+
+    from distillhub.errors import DistillhubError
+
+    with pytest.raises(DistillhubError, match="--" + flag.replace("_", "-")):
+        PPMORun(dataclasses.replace(_tiny(), **{flag: value}), tmp_path)
 
 
 def test_shared_encoder_rollout_equals_separate_policy_and_critic_calls(tmp_path):

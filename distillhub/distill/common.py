@@ -137,6 +137,19 @@ def to_cpu(out):
 
 
 @torch.no_grad()
+def check_reward_settings(reward_clip: float, reward_scale: float) -> None:
+    """Refuse a reward transform that would train on nothing or on noise: the scale must be a positive finite
+    number and the clip a non-negative one (0: no clip)."""
+    import math
+
+    from distillhub.errors import DistillhubError
+
+    if not (math.isfinite(reward_scale) and reward_scale > 0):
+        raise DistillhubError(f"--reward-scale must be a positive number (1: the game's rewards), got {reward_scale}")
+    if not (math.isfinite(reward_clip) and reward_clip >= 0):
+        raise DistillhubError(f"--reward-clip must be 0 (no clip) or a positive bound, got {reward_clip}")
+
+
 def collect_rollout(
     policy: Callable[[torch.Tensor], torch.Tensor],
     critic: nn.Module,
@@ -151,6 +164,7 @@ def collect_rollout(
     sample: Callable | None = None,
     policy_value: Callable | None = None,
     reward_clip: float = 0.0,
+    reward_scale: float = 1.0,
     device: str | torch.device = "cpu",
 ) -> tuple[Rollout, torch.Tensor]:
     """Run ``n_steps`` in the auto-resetting batched ``env`` (a :class:`~distillhub.protocols.TrainEnv`) from
@@ -159,8 +173,8 @@ def collect_rollout(
     ``sample(out, generator) -> (action, logp)`` turns the policy's output into actions
     (default: categorical over logits). A truncated episode (step or return cap reached)
     bootstraps from the critic's value of its final observation; a terminated one does not.
-    ``reward_clip > 0`` trains on rewards clipped to ``[-reward_clip, reward_clip]`` (the tracker still
-    counts the raw game score). ``policy_value(obs) -> (out, value [E, 1])``, where given, replaces ``policy`` and ``critic`` at
+    ``reward_clip > 0`` trains on rewards clipped to ``[-reward_clip, reward_clip]``, after multiplying them by
+    ``reward_scale`` (the tracker still counts the raw game score). ``policy_value(obs) -> (out, value [E, 1])``, where given, replaces ``policy`` and ``critic`` at
     each step (a policy and critic that share an encoder run it once).
 
     The networks run on ``device``; ``env``, ``obs``, the rollout and the sampling stay on the CPU: each
@@ -195,7 +209,9 @@ def collect_rollout(
         done = terminated | truncated
         if truncated.any():
             boot_buf[t] = torch.where(truncated, critic(next_obs.to(device)).squeeze(-1).cpu(), 0.0)
-        rew_buf[t], done_buf[t] = reward.clamp(-reward_clip, reward_clip) if reward_clip else reward, done.float()
+        trained = reward * reward_scale if reward_scale != 1.0 else reward
+        rew_buf[t] = trained.clamp(-reward_clip, reward_clip) if reward_clip else trained
+        done_buf[t] = done.float()
         tracker.update(reward, done)
         obs = env.reset_done(done, generator)
     if act_buf is None:

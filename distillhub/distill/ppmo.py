@@ -23,6 +23,7 @@ from distillhub.dataset import Dataset
 from distillhub.distill.common import (
     EpisodeTracker,
     autocast,
+    check_reward_settings,
     clipped_surrogate,
     collect_rollout,
     mean_of,
@@ -124,6 +125,7 @@ class PPMORun:
             raise DistillhubError(f"--encoder-level must be 0..4 (5 would leave no learner: that is plain RL, "
                                   f"`distillhub rl atari`), got {level}")
         autocast(self.s.precision, self.device)  # an unknown precision fails here, before any environment starts
+        check_reward_settings(self.s.reward_clip, self.s.reward_scale)
         self.name = name or default_name(self.s, self.task)
         self.out = Path(out_dir)
         self.dist = get_distribution(self.s.distribution)
@@ -253,7 +255,8 @@ class PPMORun:
             roll, self.obs = collect_rollout(
                 policy, self.critic, self.env, self.obs, s.n_steps, self.g, self.tracker,
                 gamma=s.gamma, gae_lambda=s.gae_lambda, sample=learner.policy.sample,
-                policy_value=policy_value if self.shared_critic else None, reward_clip=s.reward_clip, device=dev,
+                policy_value=policy_value if self.shared_critic else None, reward_clip=s.reward_clip,
+                reward_scale=s.reward_scale, device=dev,
             )
         flat = roll.flat().to(dev)
         n = flat.logprobs.shape[0]

@@ -17,6 +17,7 @@ import torch
 from distillhub.distill.common import (
     EpisodeTracker,
     autocast,
+    check_reward_settings,
     clipped_surrogate,
     collect_rollout,
     mean_of,
@@ -42,6 +43,7 @@ class PPORun:
         self.device = check_device(settings.device)  # cuda where there is none: one line, before anything runs
         self.auto_precision = settings.precision == "auto"  # chosen for this device here; a resume keeps the saved one
         self.s = dataclasses.replace(settings, precision=resolve_precision(settings.precision, self.device))
+        check_reward_settings(self.s.reward_clip, self.s.reward_scale)
         self.task = task_of(settings)
         self.out = Path(out_dir)
         self.spec = LearnerSpec.parse(settings.learner)
@@ -94,7 +96,8 @@ class PPORun:
         with amp:
             roll, self.obs = collect_rollout(self.policy, self.critic, self.env, self.obs, s.n_steps, self.g,
                                              self.tracker, gamma=s.gamma, gae_lambda=s.gae_lambda,
-                                             sample=self.family.policy.sample, reward_clip=s.reward_clip, device=dev)
+                                             sample=self.family.policy.sample, reward_clip=s.reward_clip,
+                                             reward_scale=s.reward_scale, device=dev)
         flat = roll.flat().to(dev)
         n = flat.logprobs.shape[0]
         keys = ("pg_loss", "v_loss", "entropy", "approx_kl")

@@ -77,6 +77,11 @@ class _Common:
     """Train on rewards clipped to [-c, c] (0: raw rewards). Atari trains on clipped rewards as DQN and CleanRL
     do (Centipede's raw rewards run from 1 to 900, and a value loss in the thousands swamps the encoder's
     gradients); scores are always the raw game score."""
+    reward_scale: float = 1.0
+    """Multiply each reward by this before any --reward-clip (1: the game's own rewards). With --reward-clip 0 a
+    scale such as 0.01 trains on the game's score at a value scale the critic can fit: clipping counts every
+    scoring event as 1, so Centipede's 1-point mushroom weighs as much as its 600-point spider, and a policy
+    that holds UP+FIRE (the most hits a step) beats one that holds DOWN+FIRE (the most points a step)."""
     precision: str = "float32"
     """Compute dtype of the networks' forward passes (float32, bfloat16 by autocast, or auto; parameters,
     optimiser state and losses stay float32). bfloat16 runs Atari's convolutions about 3x faster on CPUs with

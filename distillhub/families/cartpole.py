@@ -31,7 +31,7 @@ class CartPoleFamily(TaskFamily):
     name = "cartpole"
     summary = "N-D cart-pole (distillhub/NDCartPole-v0): --dims N, alpha_c MLP learners"
     settings_skip = ("family", "game", "env", "encoder_level", "eval_max_steps", "precision", "critic",
-                     "reward_clip")
+                     "reward_clip", "reward_scale")
     batched_ppo = True
 
     def task_for_name(self, name: str):
