@@ -136,7 +136,6 @@ def to_cpu(out):
     return tuple(o.cpu() for o in out) if isinstance(out, tuple) else out.cpu()
 
 
-@torch.no_grad()
 def check_reward_settings(reward_clip: float, reward_scale: float) -> None:
     """Refuse a reward transform that would train on nothing or on noise: the scale must be a positive finite
     number and the clip a non-negative one (0: no clip)."""
@@ -150,6 +149,7 @@ def check_reward_settings(reward_clip: float, reward_scale: float) -> None:
         raise DistillhubError(f"--reward-clip must be 0 (no clip) or a positive bound, got {reward_clip}")
 
 
+@torch.no_grad()
 def collect_rollout(
     policy: Callable[[torch.Tensor], torch.Tensor],
     critic: nn.Module,
