@@ -189,6 +189,19 @@ def test_reward_clip_trains_on_clipped_rewards_and_tracks_the_raw_score():
     assert scaled_tracker.mean == 750.0
 
 
+def test_a_rollout_holds_no_autograd_graph_whatever_its_networks_track():
+    """PPMO's rollout policy reads the dataset, which requires grad; the rollout's tensors must still be plain
+    data, or the first minibatch's backward frees a graph the second one needs."""
+    from distillhub.distill.common import EpisodeTracker, collect_rollout
+
+    w = torch.zeros(3, 4, requires_grad=True)
+    v = torch.zeros(3, 1, requires_grad=True)
+    roll, obs = collect_rollout(lambda o: o @ w, lambda o: o @ v, _Scripted(), torch.zeros(2, 3), 6,
+                                torch.Generator().manual_seed(0), EpisodeTracker(2), gamma=0.99, gae_lambda=0.95,
+                                reward_scale=0.5)
+    assert not any(t.requires_grad for t in (roll.obs, roll.logprobs, roll.advantages, roll.returns, obs))
+
+
 @pytest.mark.parametrize("flag, value", [("reward_scale", 0.0), ("reward_scale", -1.0), ("reward_scale", float("nan")),
                                          ("reward_clip", -1.0)])
 def test_a_reward_transform_that_trains_on_nothing_is_refused_before_any_environment(tmp_path, flag, value):
