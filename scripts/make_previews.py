@@ -2,7 +2,8 @@
 
     python scripts/make_previews.py [--no-tables]
 
-- ``distillhub/data/<name>/preview.png`` for each bundled dataset (``distillhub.plots.dataset_figure``),
+- ``distillhub/data/<name>/preview.png`` for each bundled dataset (``distillhub.plots.dataset_figure``;
+  over 100 KB, fewer instances in a 256-colour palette),
   and the link to it in the dataset's card (``README.md``) and in its index card
   (``cards/distillhub/<name>.md``, linking the bundled file); existing links are left as they are;
 - ``eval/results/<name>.png`` for each definition in ``eval/`` whose saved results (``<name>.csv``)
@@ -17,9 +18,18 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from PIL import Image
+
 from distillhub.dataset import CARD_FILE, Dataset
 from distillhub.evaluate.tables import load_experiment
-from distillhub.plots import PREVIEW_FILE, card_text_with_preview, table_plot_from_results, write_preview
+from distillhub.plots import (
+    PREVIEW_FILE,
+    card_text_with_preview,
+    dataset_figure,
+    save_figure,
+    table_plot_from_results,
+    write_preview,
+)
 from distillhub.registry import bundled_names, bundled_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,6 +44,20 @@ def _link(path: Path, link: str) -> None:
         print(f"  linked from {path.relative_to(ROOT)}")
 
 
+def _fitted_preview(ds: Dataset, folder: Path) -> Path:
+    """The dataset's preview under LIMIT bytes: the full picture if it fits, else fewer instances, each in a
+    256-colour palette (an Atari set's distilled frames are pixel noise that PNG cannot compress)."""
+    png = write_preview(ds, folder)
+    for n in (3, 2, 1):
+        if png.stat().st_size <= LIMIT:
+            break
+        png = save_figure(dataset_figure(ds, max_instances=n), folder / PREVIEW_FILE)
+        with Image.open(png) as im:
+            palette = im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+        palette.save(png, format="PNG", optimize=True)
+    return png
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--no-tables", action="store_true", help="only the dataset previews")
@@ -41,7 +65,7 @@ def main() -> None:
 
     for short in bundled_names():
         folder = bundled_path(short)
-        png = write_preview(Dataset.load(folder), folder)
+        png = _fitted_preview(Dataset.load(folder), folder)
         size = png.stat().st_size
         print(f"{png.relative_to(ROOT)}: {size / 1000:.0f} KB" + ("  (over 100 KB!)" if size > LIMIT else ""))
         _link(folder / CARD_FILE, PREVIEW_FILE)

@@ -213,6 +213,15 @@ def test_a_reward_transform_that_trains_on_nothing_is_refused_before_any_environ
         PPMORun(dataclasses.replace(_tiny(), **{flag: value}), tmp_path)
 
 
+def test_a_distilled_atari_card_names_alpha_a_as_its_learner(tmp_path):
+    """The card's learner spec is the CNN the evaluator trains, not the lambda distribution's MLP default."""
+    run = PPMORun(_tiny(), tmp_path)
+    try:
+        assert run.current_dataset().card.meta["learner"]["spec"] == "nature-cnn (alpha_a)"
+    finally:
+        run.env.close()
+
+
 def test_shared_encoder_rollout_equals_separate_policy_and_critic_calls(tmp_path):
     """Encoding each observation once for the policy and the value head changes no number."""
     from distillhub.distill.common import EpisodeTracker, collect_rollout

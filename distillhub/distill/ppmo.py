@@ -131,7 +131,8 @@ class PPMORun:
         self.dist = get_distribution(self.s.distribution)
         self.learner = learner_family(self.task, level)
         probe = {str(sp) for sp in self.dist.sample(8, torch.Generator().manual_seed(0))}
-        self._learner_spec = probe.pop() if len(probe) == 1 else self.dist.description
+        self._learner_spec = (self.task.impl.learner_description
+                              or (probe.pop() if len(probe) == 1 else self.dist.description))
         self._init_state()
 
     # ------------------------------------------------------------------ state

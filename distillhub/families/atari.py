@@ -53,6 +53,7 @@ class AtariFamily(TaskFamily):
     settings_skip = ("family", "dims", "env")
     max_encoder_level = 4
     learner_arch = "nature_cnn"
+    learner_description = ARCHITECTURE
     precisions = ("float32", "bfloat16")
     pipelines = PIPELINE_NAMES
     fast_play: ClassVar[dict[str, str]] = {"pipeline": "ale-vector", "precision": "bfloat16"}

@@ -39,6 +39,9 @@ class TaskFamily:
     """Layers of the learner that a dataset may distil as an encoder (0: none; 4 on Atari's alpha_a)."""
     learner_arch: ClassVar[str] = "mlp"
     """The learner architecture family its learners are (``mlp`` or ``nature_cnn``)."""
+    learner_description: ClassVar[str] = ""
+    """The learner spec a distilled dataset's card records when the family's learners have one fixed
+    architecture (Atari's alpha_a); empty: the spec the learner distribution samples."""
     precisions: ClassVar[tuple[str, ...]] = ("float32",)
     """The dtypes its learners may play in."""
     pipelines: ClassVar[tuple[str, ...]] = ()
