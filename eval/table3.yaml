@@ -14,6 +14,9 @@ runs:
   - {label: "Centipede RL (PPO, alpha_a, float32)", run: distillation/ppo-centipede}
   - {label: "Space Invaders PPMO l=4, k=10, inner lr 3", run: distillation/spaceinvaders-k10-l4-lr3}
   - {label: "Space Invaders PPMO l=4, k=10, label lr 2e-2, entropy 0.003, Adam eps 1e-8 (float32)", run: distillation/spaceinvaders-k10-l4-ent3e-3}
+  - {label: "Centipede PPMO l=4 on the score (rewards x 0.01, float32), bundled", run: distillation/centipede-k10-l4-raw}
+  - {label: "Centipede PPMO l=4 on the score, seed 1 (float32)", run: distillation/centipede-k10-l4-raw-s1}
+  - {label: "Space Invaders PPMO l=4 on the score (rewards x 0.05, float32)", run: distillation/spaceinvaders-k10-l4-raw}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
   - {label: "Pong PPMO l=3", run: distillation/atari-pong-k4-l3}
