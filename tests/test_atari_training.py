@@ -263,3 +263,5 @@ def test_init_from_a_dataset_of_another_game_is_refused(tmp_path):
                    str(tmp_path / "si"), "--meta-epochs", "1", "--n-envs", "1", "--n-steps", "4",
                    "--out", str(tmp_path / "run"), "--no-progress", check=False)
     assert proc.returncode == 2 and "SpaceInvadersNoFrameskip-v4" in proc.stderr and "Traceback" not in proc.stderr
+    assert "A.L.E" not in proc.stdout + proc.stderr  # refused before any emulator started: the error is the only line
+    assert len(proc.stderr.strip().splitlines()) == 1

@@ -146,11 +146,14 @@ class PPMORun:
 
     def _init_state(self) -> None:
         s, task = self.s, self.task
+        if s.y_init not in ("normal", "zeros"):
+            raise DistillhubError(f"--y-init must be 'normal' or 'zeros', got {s.y_init!r}")
+        if s.critic not in ("auto", "separate", "encoder"):
+            raise DistillhubError(f"--critic must be auto, separate or encoder, got `{s.critic}`")
+        source = self._init_source(Path(s.init_from)) if s.init_from else None  # refused before any emulator starts
         self.g = torch.Generator().manual_seed(s.seed)
         self.env = make_train_env(task, s.n_envs)
         x0 = self._initial_x()
-        if s.y_init not in ("normal", "zeros"):
-            raise DistillhubError(f"--y-init must be 'normal' or 'zeros', got {s.y_init!r}")
         y0 = torch.randn(s.k, task.n_actions, generator=self.g)  # drawn either way: the draws after it stay put
         if s.y_init == "zeros":
             y0.zero_()
@@ -160,10 +163,8 @@ class PPMORun:
             torch.nn.Parameter(torch.zeros(1, task.n_actions)) if cont else None,
             init_encoder(s.encoder_level, self.g),
         ).to(self.device)
-        if s.init_from:
-            self._load_init(Path(s.init_from))
-        if s.critic not in ("auto", "separate", "encoder"):
-            raise DistillhubError(f"--critic must be auto, separate or encoder, got `{s.critic}`")
+        if source is not None:
+            self._load_init(source)
         self.shared_critic = s.critic == "encoder" or (s.critic == "auto" and s.encoder_level > 0)
         if self.shared_critic and not s.encoder_level:
             raise DistillhubError("--critic encoder needs an encoder: pass --encoder-level 1..4 (or --critic separate)")
@@ -182,9 +183,8 @@ class PPMORun:
         self.history: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
 
-    def _load_init(self, path: Path) -> None:
-        """Start from another dataset: its x, y, inner lr (and y_logstd), and the first
-        ``encoder_level`` layers of its encoder (the ladder: level l starts from level l + 1)."""
+    def _init_source(self, path: Path) -> Dataset:
+        """The ``--init-from`` dataset, refused unless it is of this run's task, k and encoder depth."""
         src = Dataset.load(path / "dataset" if (path / "dataset" / "dataset.safetensors").exists() else path)
         if (src.task.env_id, src.task.env_kwargs) != (self.task.env_id, self.task.env_kwargs):
             raise DistillhubError(f"--init-from: {path} is a dataset for {src.task.name} ({src.task.env_id}), "
@@ -197,6 +197,11 @@ class PPMORun:
                     else "level 4 is the top of the ladder: start it without --init-from")
             raise DistillhubError(f"--init-from: {path} has an encoder of {level} layer(s); a level-{self.s.encoder_level} "
                                   f"run needs at least {self.s.encoder_level} ({hint})")
+        return src
+
+    def _load_init(self, src: Dataset) -> None:
+        """Start from another dataset: its x, y, inner lr (and y_logstd), and the first
+        ``encoder_level`` layers of its encoder (the ladder: level l starts from level l + 1)."""
         tensors = {"x": src.x, "y": src.y, "inner_lr": src.inner_lr, **src.extras}
         tensors.setdefault("y_logstd", torch.zeros(1, self.task.n_actions))
         self.data.load(tensors)
