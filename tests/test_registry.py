@@ -174,8 +174,9 @@ def test_pull_then_eval_by_name_cli(reference_dir):
 
 
 def test_search_show_rm_verify(reference_dir, isolated_cache):
-    assert set(search("centipede")["name"]) == {"rl2sl/centipede-k10", "rl2sl/centipede-k10-l1",
-                                                "rl2sl/centipede-k10-l2", "rl2sl/centipede-k10-l3"}
+    assert set(search("centipede")["name"]) == {"distillhub/centipede-k10-l4", "rl2sl/centipede-k10",
+                                                "rl2sl/centipede-k10-l1", "rl2sl/centipede-k10-l2",
+                                                "rl2sl/centipede-k10-l3"}  # ours (issue 10) and the authors' four
     assert show("hopper-k64")["meta"]["task"]["env_id"] == "Hopper-v4"
     ds = pull("rl2sl/cartpole-1d-k2", mirror=reference_dir, progress=False)
     # corrupt the cached copy: verify reports it

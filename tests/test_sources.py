@@ -194,7 +194,7 @@ REFUSE_TORCH = textwrap.dedent("""
 def test_list_search_show_import_neither_torch_nor_scipy():
     script = REFUSE_TORCH + textwrap.dedent("""
         from distillhub.registry.ops import list_datasets, search, show
-        assert len(list_datasets()) > 20 and len(search("centipede")) == 4
+        assert len(list_datasets()) > 20 and len(search("centipede")) == 5
         assert show("centipede-k10")["meta"]["k"] == 10
         print("ok")
     """)
