@@ -218,6 +218,12 @@ def results_markdown(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def env_kwargs_text(kwargs: dict[str, Any] | None) -> str:
+    """A task's ``env_kwargs`` as a card prints them after the env id: `` (dims=2, pipeline=gymnasium)``, or
+    nothing when there are none."""
+    return f" ({', '.join(f'{k}={v}' for k, v in kwargs.items())})" if kwargs else ""
+
+
 def card_summary(meta: dict[str, Any], body: str = "", *, cached_path: str | None = None) -> str:
     """A registered dataset's card as ``distillhub show`` prints it: name, version and license; task; k,
     encoder level, inner lr and learner; where its bytes come from (``meta["source"]``, the index's) with
@@ -225,7 +231,7 @@ def card_summary(meta: dict[str, Any], body: str = "", *, cached_path: str | Non
     m, src = meta, meta["source"]
     lines = [
         f"{m['name']}  (version {m['version']}, {m['license']})",
-        (f"task: {m['task']['env_id']} {m['task'].get('env_kwargs') or ''}  obs {m['task']['observation_shape']}  "
+        (f"task: {m['task']['env_id']}{env_kwargs_text(m['task'].get('env_kwargs'))}  obs {m['task']['observation_shape']}  "
          f"actions {m['task']['action_space']}"),
         (f"k = {m['k']} (k_min {m['k_min']}), encoder level {m['encoder'].get('level', 0)}, "
          f"inner lr {m['inner_optimizer']['lr']:.4g}, learner {m['learner'].get('distribution')}"),

@@ -18,7 +18,7 @@ from safetensors import SafetensorError
 from safetensors.torch import save_file
 
 from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
-from distillhub.card import CARD_FORMAT, CITATION, Card, parse_card, render_card, results_markdown
+from distillhub.card import CARD_FORMAT, CITATION, Card, env_kwargs_text, parse_card, render_card, results_markdown
 from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
 from distillhub.learners.spec import LearnerSpec
@@ -334,17 +334,28 @@ def _plain(v: Any) -> Any:
     return round(v, 4) if isinstance(v, float) else v
 
 
+def _quick_eval(family: str | None) -> str:
+    from distillhub.errors import UnknownNameError
+    from distillhub.families import get_family
+
+    try:
+        return get_family(family).quick_eval if family else ""
+    except UnknownNameError:  # a card of a family this version does not know still renders
+        return ""
+
+
 def default_body(ds: Dataset) -> str:
     m = ds.card.meta
     prov = m["provenance"]
+    quick = _quick_eval(m["task"].get("family"))
     if prov.get("kind") == "converted":
         origin = f"Converted from `{prov.get('source_url') or prov.get('source_path')}` (sha256 `{prov.get('source_sha256')}`)."
     else:
         origin = f"Distilled with {prov.get('algorithm', 'PPMO').upper()} by distillhub {prov.get('code_version', '')}."
     return (
         f"# {m['name']}\n\n"
-        f"A distilled dataset of k = {m['k']} instances for `{m['task']['env_id']}` "
-        f"{m['task'].get('env_kwargs') or ''}: a fresh learner ({m['learner'].get('spec')}) trained "
+        f"A distilled dataset of k = {m['k']} instances for `{m['task']['env_id']}`"
+        f"{env_kwargs_text(m['task'].get('env_kwargs'))}: a fresh learner ({m['learner'].get('spec')}) trained "
         f"one SGD step with lr {m['inner_optimizer']['lr']:.4g} on it learns the task. {origin}\n\n"
         f"{m.get('description') or ''}\n\n"
         "## Evaluation results\n\n"
@@ -352,7 +363,7 @@ def default_body(ds: Dataset) -> str:
         f"{results_markdown(m.get('results') or [])}\n"
         "## Use\n\n"
         "```bash\n"
-        f"distillhub eval {m['name']} --dist lambda\n"
+        f"distillhub eval {m['name']} --dist lambda{' ' + quick if quick else ''}\n"
         "```\n\n"
         "## Citation\n\n"
         f"```bibtex\n{m['citation']}\n```\n"

@@ -5,6 +5,7 @@ import io
 import pytest
 import torch
 
+from distillhub.dataset import default_body
 from distillhub.distill.ppmo import PPMORun
 from distillhub.distill.settings import PPMOSettings, family_defaults
 from distillhub.envs.training import AtariTrainEnv
@@ -217,7 +218,15 @@ def test_a_distilled_atari_card_names_alpha_a_as_its_learner(tmp_path):
     """The card's learner spec is the CNN the evaluator trains, not the lambda distribution's MLP default."""
     run = PPMORun(_tiny(), tmp_path)
     try:
-        assert run.current_dataset().card.meta["learner"]["spec"] == "nature-cnn (alpha_a)"
+        ds = run.current_dataset()
+        assert ds.card.meta["learner"]["spec"] == "nature-cnn (alpha_a)"
+        # the card's settings leave out the fields Atari ignores, and its "Use" line is a 16 x 1 evaluation
+        settings = run._card_settings()
+        assert settings["family"] == "atari" and settings["game"] == "Pong" and settings["k"] == 4
+        assert "dims" not in settings and "env" not in settings
+        body = default_body(ds)
+        assert f"distillhub eval {ds.name} --dist lambda --agents 16 --episodes 1\n" in body
+        assert "{'" not in body
     finally:
         run.env.close()
 

@@ -14,7 +14,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from distillhub.card import parse_card, render_card
-from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset
+from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset, default_body
 from distillhub.envs import cartpole_task
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnsafeFileError
 from distillhub.registry.legacy import import_legacy, safe_torch_load
@@ -69,6 +69,14 @@ def test_save_load_round_trip(tmp_path):
     for key in ("license", "citation", "version", "learner", "encoder"):
         assert m[key], key
     assert "# test/cartpole" in back.card.body  # the human half of the card
+
+
+def test_default_card_body_names_env_kwargs_plainly_and_suggests_the_family_default_eval():
+    """The body reads ``(dims=2)``, not a Python dict, and a cart-pole card suggests the plain 100 x 100 eval."""
+    body = default_body(make_dataset())
+    assert "`distillhub/NDCartPole-v0` (dims=2): a fresh learner" in body
+    assert "{'dims'" not in body
+    assert "distillhub eval test/cartpole --dist lambda\n" in body
 
 
 def test_card_sha256_matches_file(tmp_path):

@@ -183,6 +183,12 @@ class PPMORun:
         self.history: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
 
+    def _card_settings(self) -> dict[str, Any]:
+        """The run's settings as its card records them: the fields its family ignores left out (an Atari
+        card names no ``dims`` or ``env``), ``family`` kept."""
+        skip = set(self.task.impl.settings_skip) - {"family"}
+        return {k: v for k, v in dataclasses.asdict(self.s).items() if k not in skip}
+
     def _init_source(self, path: Path) -> Dataset:
         """The ``--init-from`` dataset, refused unless it is of this run's task, k and encoder depth."""
         src = Dataset.load(path / "dataset" if (path / "dataset" / "dataset.safetensors").exists() else path)
@@ -402,7 +408,7 @@ class PPMORun:
             "kind": "distilled", "algorithm": "ppmo", "meta_epochs": self.epoch, "selected_meta_epoch": best["epoch"],
             "selection": f"best periodic {self.s.eval_learners}x{self.s.eval_episodes} evaluation (seed {SELECTION_SEED})",
             "seed": self.s.seed, "wall_time_s": round(self.elapsed, 1), "selected_at_s": round(best["elapsed"], 1),
-            "hardware": hardware(self.device), "code_version": code_version(), "settings": dataclasses.asdict(self.s),
+            "hardware": hardware(self.device), "code_version": code_version(), "settings": self._card_settings(),
         }
         if self.s.init_from:
             ds.card.meta["provenance"]["initialised_from"] = self.s.init_from

@@ -51,6 +51,7 @@ class AtariFamily(TaskFamily):
         "meta_epochs": 2000, "k": 0, "precision": "auto", "inner_lr_lr": 5e-6, "reward_clip": 1.0,
     }
     settings_skip = ("family", "dims", "env")
+    quick_eval = "--agents 16 --episodes 1"
     max_encoder_level = 4
     learner_arch = "nature_cnn"
     learner_description = ARCHITECTURE

@@ -52,6 +52,9 @@ class TaskFamily:
     batched_ppo: ClassVar[bool] = False
     """Whether :mod:`distillhub.fidelity.ppo` can train many policies of this family at once (its ground truth)."""
     normalises_observations: ClassVar[bool] = False
+    quick_eval: ClassVar[str] = ""
+    """Extra ``distillhub eval`` options a card's "Use" section suggests where the default 100 learners x
+    100 episodes takes too long (Atari: ``--agents 16 --episodes 1``, about 90 s on a 2-core CPU)."""
     """Whether learners see observations normalised by a running mean/variance (``obs_mean``/``obs_var``)."""
 
     # ------------------------------------------------------------------ tasks
