@@ -63,6 +63,24 @@ def _tiny(**kw) -> PPMOSettings:
     return PPMOSettings(**{**base, **kw})
 
 
+def test_x_init_states_draws_distinct_frames_from_play_not_copies_of_the_opening_screen(tmp_path):
+    """Reset frames are one screen: k of them were exact copies (distance 0), and copies with equal labels
+    get equal gradients forever. The instances now come from different moments of random play."""
+    run = PPMORun(_tiny(), tmp_path)
+    try:
+        x = run.data.x.detach().flatten(1)
+        dist = torch.cdist(x, x) + torch.diag(torch.full((len(x),), float("inf")))
+        assert dist.min() > 1.0, dist
+        assert run.data.x.min() >= 0 and run.data.x.max() <= 1  # real frames, scaled to [0, 1]
+    finally:
+        run.env.close()
+    again = PPMORun(_tiny(), tmp_path / "again")  # the same seed draws the same frames
+    try:
+        assert torch.equal(again.data.x, run.data.x)
+    finally:
+        again.env.close()
+
+
 def test_episodes_continue_across_meta_epochs(tmp_path):
     """A slot keeps its episode from one meta-epoch to the next (no restart at each rollout)."""
     run = PPMORun(_tiny(), tmp_path)

@@ -42,6 +42,10 @@ def game_of(task) -> str:
     return task.env_id.removesuffix(SUFFIX)
 
 
+STATE_SPREAD_STEPS = 256
+"""Agent steps of random play (about 17 s of game) over which ``--x-init states`` draws its frames."""
+
+
 class AtariFamily(TaskFamily):
     name = "atari"
     summary = "the paper's Atari games (<Game>NoFrameskip-v4): --game, alpha_a CNN learners, --encoder-level"
@@ -109,6 +113,25 @@ class AtariFamily(TaskFamily):
         from distillhub.envs.training import AtariTrainEnv
 
         return AtariTrainEnv(game_of(task), n_envs)
+
+    def initial_states(self, task, env, k, n_envs, g):
+        """``k`` frames for ``--x-init states`` spread over the first ``STATE_SPREAD_STEPS`` agent steps of
+        uniform random play, instance ``j`` from slot ``j % n_envs``. Reset frames alone would be ``k``
+        copies of the game's opening screen: equal inputs get equal gradients, so with equal (zero) labels
+        they stay copies and the dataset acts as one instance, a held button."""
+        import torch
+
+        env.reset(g)
+        times = {round((j + 1) * STATE_SPREAD_STEPS / k): [] for j in range(k)}
+        for j in range(k):
+            times[round((j + 1) * STATE_SPREAD_STEPS / k)].append(j)
+        states: list[torch.Tensor | None] = [None] * k
+        for t in range(1, STATE_SPREAD_STEPS + 1):
+            obs, _, term, trunc = env.step(torch.randint(0, task.n_actions, (n_envs,), generator=g))
+            for j in times.get(t, ()):
+                states[j] = obs[j % n_envs]
+            env.reset_done(term | trunc, g)
+        return torch.stack([s for s in states if s is not None]).clone()
 
     def slot_bytes(self, task, width: int, has_learners: bool) -> float:
         from distillhub.evaluate.guards import _ATARI_SLOT, _CNN_ACTIVATIONS
