@@ -58,6 +58,14 @@ rows:
     cells:
       random agent: {random: spaceinvaders}
       l=4: {run: distillation/spaceinvaders-k10-l4-raw}
+  - label: Space Invaders on the score, instances from 256 steps of play (k = 10, inner lr 3, labels from 0, label lr 2e-2, entropy 0.003, rewards x 0.05 unclipped)
+    cells:
+      random agent: {random: spaceinvaders}
+      l=4: {run: distillation/spaceinvaders-k10-l4-spread}
+  - label: The same with Adam eps 1e-8
+    cells:
+      random agent: {random: spaceinvaders}
+      l=4: {run: distillation/spaceinvaders-k10-l4-spread-eps8}
   - label: Pong (k = 4), earlier pipeline
     cells:
       RL: {run: distillation/atari-ppo-pong}
@@ -78,3 +86,4 @@ notes:
   - "Centipede ran with an initial inner lr of 0.15 instead of 0.02: the inner step's MSE is a mean over k x A label entries, so with k = 10 and 18 actions the same lr moves the logits 7.5x less than with Space Invaders' k = 4 and 6 actions; at 0.02 a first run stayed at a uniform policy (entropy 2.85 of 2.89) for 160 meta-epochs."
   - "Pong: the earlier ladder (240 s per column, fresh episodes at every rollout, raw rewards, episodes capped at 1,500 steps, 8 learners x 1 episode), kept for the ladder's shape; at that budget nothing had learned Pong."
   - "Epochs to convergence: the first (meta-)epoch whose periodic evaluation reached 90% of the way from the run's first evaluation to its best."
+  - "Instances from play (the two Space Invaders rows before Pong): every earlier Atari row started its k instances from the reset screen (8 reset frames and 2 one no-op later, exact copies in pairs), and with labels from 0 equal instances get equal gradients, so they stayed one instance: the Space Invaders run on the score ends with a mean cosine of 0.999 between its instances' encodings and 0.004 label std across instances (`python scripts/instance_diversity.py`), the bundled Centipede set 0.985 and 0.026, the authors' Space Invaders level 3 0.286 and 1.389. Drawing the instances from 256 steps of random play (start: mean pixel cosine 0.76), the same recipe (default Adam eps) trained 72 minutes (309 meta-epochs, 13.9 s each beside another run and, for its last 15 minutes, the CI): periodic scores 151, 186, 292, 260, 290, 285 at meta-epochs 50-300, labels whose rows differ (std 0.12 across instances, encodings' cosine 0.93); the card's dataset is meta-epoch 150's, 16 x 1: 290.0 ± 162.8 (95% CI 229-393), the best Space Invaders score on fresh episodes here, still short of 350, with the spread of a policy that does not play one button (the run from copies, which plays RIGHTFIRE: ± 39.4). With Adam eps 1e-8 (stopped after 58 minutes, 259 meta-epochs): 152.2 ± 126.7, at the random agent's level."

@@ -17,6 +17,8 @@ runs:
   - {label: "Centipede PPMO l=4 on the score (rewards x 0.01, float32), bundled", run: distillation/centipede-k10-l4-raw}
   - {label: "Centipede PPMO l=4 on the score, seed 1 (float32)", run: distillation/centipede-k10-l4-raw-s1}
   - {label: "Space Invaders PPMO l=4 on the score (rewards x 0.05, float32)", run: distillation/spaceinvaders-k10-l4-raw}
+  - {label: "Space Invaders PPMO l=4 on the score, instances from play (float32)", run: distillation/spaceinvaders-k10-l4-spread}
+  - {label: "Space Invaders PPMO l=4 on the score, instances from play, Adam eps 1e-8 (float32)", run: distillation/spaceinvaders-k10-l4-spread-eps8}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
   - {label: "Pong PPMO l=3", run: distillation/atari-pong-k4-l3}
