@@ -20,7 +20,7 @@ from safetensors.torch import save_file
 from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
 from distillhub.card import CARD_FORMAT, CITATION, Card, env_kwargs_text, parse_card, render_card, results_markdown
 from distillhub.envs.tasks import Task, task_from_dict
-from distillhub.errors import DatasetNotFoundError, InvalidDatasetError
+from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
 
 if TYPE_CHECKING:
@@ -335,7 +335,6 @@ def _plain(v: Any) -> Any:
 
 
 def _quick_eval(family: str | None) -> str:
-    from distillhub.errors import UnknownNameError
     from distillhub.families import get_family
 
     try:

@@ -122,16 +122,14 @@ class AtariFamily(TaskFamily):
         import torch
 
         env.reset(g)
-        times = {round((j + 1) * STATE_SPREAD_STEPS / k): [] for j in range(k)}
-        for j in range(k):
-            times[round((j + 1) * STATE_SPREAD_STEPS / k)].append(j)
-        states: list[torch.Tensor | None] = [None] * k
+        at = [max(1, round((j + 1) * STATE_SPREAD_STEPS / k)) for j in range(k)]  # instance j's step, evenly spaced
+        states = torch.empty(k, *task.obs_shape)
         for t in range(1, STATE_SPREAD_STEPS + 1):
             obs, _, term, trunc = env.step(torch.randint(0, task.n_actions, (n_envs,), generator=g))
-            for j in times.get(t, ()):
+            for j in (j for j in range(k) if at[j] == t):
                 states[j] = obs[j % n_envs]
             env.reset_done(term | trunc, g)
-        return torch.stack([s for s in states if s is not None]).clone()
+        return states
 
     def slot_bytes(self, task, width: int, has_learners: bool) -> float:
         from distillhub.evaluate.guards import _ATARI_SLOT, _CNN_ACTIVATIONS
