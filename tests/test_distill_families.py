@@ -68,12 +68,13 @@ def test_ppo_baseline_on_other_families(tmp_path, args):
 
 def test_cartpole_starts_from_a_dataset_of_the_same_task_only(tmp_path):
     """`--init-from` on cart-pole (fine-tuning a dataset for another learner distribution): x, y and the inner lr
-    are the source's; a dataset of another number of dimensions is refused in one line."""
+    are the source's (named as `distillhub eval` names it); a dataset of another number of dimensions is
+    refused in one line, and so is a name that is no dataset."""
     from distillhub.registry import load_dataset
 
     src = load_dataset("cartpole-2d-k3")
     out = tmp_path / "space"
-    base = ["distill", "cartpole", "--dims", "2", "--k", "3", "--init-from", str(src.path), "--final-learners", "2",
+    base = ["distill", "cartpole", "--dims", "2", "--k", "3", "--init-from", "cartpole-2d-k3", "--final-learners", "2",
             "--final-episodes", "1", "--no-progress"]
     _cli(*base, "--distribution", "space:mlp", "--meta-epochs", "0", "--out", str(out))
     ds = Dataset.load(out / "dataset")
@@ -83,3 +84,5 @@ def test_cartpole_starts_from_a_dataset_of_the_same_task_only(tmp_path):
                 "--out", str(tmp_path / "bad"), "--no-progress", check=False)
     assert proc.returncode == 2 and "is a dataset for cartpole-2d" in proc.stderr and "not cartpole-5d" in proc.stderr
     assert "Traceback" not in proc.stderr
+    proc = _cli(*base, "--meta-epochs", "0", "--init-from", "cartpole-2d-k33", "--out", str(tmp_path / "typo"), check=False)
+    assert proc.returncode == 2 and "cartpole-2d-k33" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -150,7 +150,7 @@ class PPMORun:
             raise DistillhubError(f"--y-init must be 'normal' or 'zeros', got {s.y_init!r}")
         if s.critic not in ("auto", "separate", "encoder"):
             raise DistillhubError(f"--critic must be auto, separate or encoder, got `{s.critic}`")
-        source = self._init_source(Path(s.init_from)) if s.init_from else None  # refused before any emulator starts
+        source = self._init_source(s.init_from) if s.init_from else None  # refused before any emulator starts
         self.g = torch.Generator().manual_seed(s.seed)
         self.env = make_train_env(task, s.n_envs)
         x0 = self._initial_x()
@@ -189,19 +189,23 @@ class PPMORun:
         skip = set(self.task.impl.settings_skip) - {"family"}
         return {k: v for k, v in dataclasses.asdict(self.s).items() if k not in skip}
 
-    def _init_source(self, path: Path) -> Dataset:
-        """The ``--init-from`` dataset, refused unless it is of this run's task, k and encoder depth."""
-        src = Dataset.load(path / "dataset" if (path / "dataset" / "dataset.safetensors").exists() else path)
+    def _init_source(self, ref: str) -> Dataset:
+        """The ``--init-from`` dataset (a run folder, a dataset folder or any name ``distillhub eval`` takes),
+        refused unless it is of this run's task, k and encoder depth."""
+        from distillhub.registry import load_dataset
+
+        run_dataset = Path(ref).expanduser() / "dataset"
+        src = load_dataset(run_dataset if (run_dataset / "dataset.safetensors").is_file() else ref)
         if (src.task.env_id, src.task.env_kwargs) != (self.task.env_id, self.task.env_kwargs):
-            raise DistillhubError(f"--init-from: {path} is a dataset for {src.task.name} ({src.task.env_id}), "
+            raise DistillhubError(f"--init-from: {ref} is a dataset for {src.task.name} ({src.task.env_id}), "
                                   f"not {self.task.name} ({self.task.env_id})")
         if src.k != self.s.k:
-            raise DistillhubError(f"--init-from: {path} has k = {src.k}; pass --k {src.k}")
+            raise DistillhubError(f"--init-from: {ref} has k = {src.k}; pass --k {src.k}")
         level = int((src.card.meta.get("encoder") or {}).get("level") or 0)
         if level < self.s.encoder_level:
             hint = (f"start from a level-{self.s.encoder_level + 1} run's dataset" if self.s.encoder_level < 4
                     else "level 4 is the top of the ladder: start it without --init-from")
-            raise DistillhubError(f"--init-from: {path} has an encoder of {level} layer(s); a level-{self.s.encoder_level} "
+            raise DistillhubError(f"--init-from: {ref} has an encoder of {level} layer(s); a level-{self.s.encoder_level} "
                                   f"run needs at least {self.s.encoder_level} ({hint})")
         return src
 

@@ -130,8 +130,9 @@ class PPMOSettings(_Common):
     encoder_level: int = 0
     """Atari: layers [0, l) of alpha_a form an encoder distilled with the dataset (0: full distillation)."""
     init_from: str = ""
-    """Start from this dataset folder (x, y, inner lr and the first encoder_level encoder layers), e.g. the
-    dataset of a level-(l+1) run for the encoder-rollback ladder."""
+    """Start from this dataset (x, y, inner lr and the first encoder_level encoder layers): a run folder, a
+    dataset folder or a name such as centipede-k10-l4, e.g. the dataset of a level-(l+1) run for the
+    encoder-rollback ladder."""
     final_learners: int = 100
     """Learners in the final evaluation written to the card."""
     final_episodes: int = 100
