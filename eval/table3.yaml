@@ -3,7 +3,7 @@
 # are trained together (measured by the run on its final dataset), iterations and datapoints (RL:
 # environment steps it trained on; distillation: the k instances a learner trains on).
 kind: cost
-title: "Table 3: cost on this machine (Space Invaders and Centipede l = 4, the Pong k = 4 ladder, Reacher-v4 k = 64; training time only)"
+title: "Table 3: cost on this machine (Space Invaders l = 4 and 3, Centipede l = 4, the Pong k = 4 ladder, Reacher-v4 k = 64; training time only)"
 runs:
   - {label: "Space Invaders PPMO l=4", run: distillation/spaceinvaders-k4-l4}
   - {label: "Centipede PPMO l=4", run: distillation/centipede-k10-l4}
@@ -19,6 +19,9 @@ runs:
   - {label: "Space Invaders PPMO l=4 on the score (rewards x 0.05, float32)", run: distillation/spaceinvaders-k10-l4-raw}
   - {label: "Space Invaders PPMO l=4 on the score, instances from play (float32)", run: distillation/spaceinvaders-k10-l4-spread}
   - {label: "Space Invaders PPMO l=4 on the score, instances from play, Adam eps 1e-8 (float32)", run: distillation/spaceinvaders-k10-l4-spread-eps8}
+  - {label: "Space Invaders PPMO l=3 on the score, instances from play (float32)", run: distillation/spaceinvaders-k10-l3-spread}
+  - {label: "Space Invaders PPMO l=3 on the score, instances from play, seed 1 (float32)", run: distillation/spaceinvaders-k10-l3-spread-s1}
+  - {label: "Space Invaders RL (PPO, float32)", run: distillation/ppo-spaceinvaders}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
   - {label: "Pong PPMO l=3", run: distillation/atari-pong-k4-l3}
