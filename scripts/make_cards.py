@@ -66,7 +66,9 @@ def main() -> None:
         card = ds.card.copy()
         card.meta["source"] = {"kind": "legacy", "format": "rl2sl-2025", "files": files,
                                "convert": "distillhub pull converts it (torch.load weights_only=True; nothing executed)"}
-        card.body = ds.card.body.replace("distillhub eval " + ds.name, "distillhub pull " + ds.name)
+        # the Use block downloads the authors' file first (pull takes no evaluation options), then evaluates it
+        card.body = ds.card.body.replace("distillhub eval " + ds.name,
+                                         f"distillhub pull {ds.name}\ndistillhub eval {ds.name}")
         print(write(card, ds.name))
 
 

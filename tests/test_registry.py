@@ -43,6 +43,24 @@ def test_every_index_card_loads_and_validates(path):
             assert known is not None and known["url"] == f["url"] and known["bytes"] == f["bytes"], f["url"]
 
 
+@pytest.mark.parametrize("path", CARDS, ids=lambda p: p.relative_to(ROOT / "cards").as_posix())
+def test_every_card_use_block_names_the_card_and_parses(path):
+    """The commands a card's Use block shows are ones the CLI accepts (a paper card pulls, then evaluates)."""
+    from distillhub.cli import build_parser
+
+    entry = read_index_card(path, ROOT / "cards")
+    block = entry.card.body.split("## Use", 1)[1].split("```bash\n", 1)[1].split("```", 1)[0]
+    lines = [ln.split() for ln in block.splitlines() if ln.strip()]
+    names = {entry.name, entry.name.removeprefix("distillhub/")}  # ours resolve unqualified too
+    assert lines and all(ln[0] == "distillhub" and ln[2] in names for ln in lines), block
+    assert [ln[1] for ln in lines] == (["pull", "eval"] if entry.source["kind"] == "legacy" else ["eval"])
+    for ln in lines:
+        try:
+            build_parser().parse_args(ln[1:])
+        except SystemExit as exc:
+            pytest.fail(f"{' '.join(ln)} does not parse (exit {exc.code})")
+
+
 LEGACY_CARDS = [p for p in CARDS if read_index_card(p).source["kind"] == "legacy"]
 
 
