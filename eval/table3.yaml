@@ -22,6 +22,10 @@ runs:
   - {label: "Space Invaders PPMO l=3 on the score, instances from play (float32)", run: distillation/spaceinvaders-k10-l3-spread}
   - {label: "Space Invaders PPMO l=3 on the score, instances from play, seed 1 (float32)", run: distillation/spaceinvaders-k10-l3-spread-s1}
   - {label: "Space Invaders RL (PPO, float32)", run: distillation/ppo-spaceinvaders}
+  - {label: "Space Invaders PPMO l=4 on the score, instances from play, entropy 0.01 (bfloat16, CPU with AMX)", run: distillation/spaceinvaders-k10-l4-spread-ent1}
+  - {label: "Space Invaders PPMO l=4, clipped rewards, instances from play (bfloat16, CPU with AMX)", run: distillation/spaceinvaders-k10-l4-lr3-play}
+  - {label: "Pong PPMO l=4, k=10, continuing episodes (bfloat16, CPU with AMX)", run: distillation/pong-k10-l4}
+  - {label: "Pong RL (PPO, continuing episodes, bfloat16, CPU with AMX)", run: distillation/ppo-pong}
   - {label: "Pong RL (PPO)", run: distillation/atari-ppo-pong}
   - {label: "Pong PPMO l=4", run: distillation/atari-pong-k4-l4}
   - {label: "Pong PPMO l=3", run: distillation/atari-pong-k4-l3}
