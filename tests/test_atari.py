@@ -187,3 +187,35 @@ def test_bfloat16_learners_play_like_float32_ones(level):
                 returns.append(total)
             env.close()
     assert torch.equal(returns[0], returns[1])
+
+
+def _minimal_actions_from_gymnasium(game: str) -> int:
+    env = make_reference_env(game)
+    try:
+        return int(env.action_space.n)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("game", ["Centipede", "MsPacman", "Pong", "SpaceInvaders", "Breakout", "MontezumaRevenge"])
+def test_action_counts_are_the_minimal_action_sets_gymnasium_plays(game):
+    """The paper's four come from a table the authors' files are read against, the rest off the ROM: both
+    must be the ``NoFrameskip-v4`` action space gymnasium gives the same game."""
+    from distillhub.families.atari import n_actions_of
+
+    assert n_actions_of(game) == _minimal_actions_from_gymnasium(game)
+
+
+def test_any_ale_game_resolves_by_name_env_id_or_spelling():
+    from distillhub.envs.tasks import parse_task, task_for_env
+    from distillhub.errors import UnknownNameError
+    from distillhub.families.atari import ale_games, atari_task, canonical_game
+
+    assert len(ale_games()) > 50 and {"Breakout", "Pong", "Seaquest"} <= set(ale_games())
+    breakout = parse_task("breakout")
+    assert (breakout.env_id, breakout.n_actions, breakout.family) == ("BreakoutNoFrameskip-v4", 4, "atari")
+    assert task_for_env("SeaquestNoFrameskip-v4").n_actions == 18
+    assert canonical_game("SPACEINVADERS") == "SpaceInvaders" and canonical_game("breakout") == "Breakout"
+    assert canonical_game("Brekout") is None
+    with pytest.raises(UnknownNameError, match="did you mean `Breakout`"):
+        atari_task("Brekout")

@@ -152,6 +152,7 @@ def test_auto_precision_is_chosen_for_the_device_and_a_resume_keeps_the_saved_on
 
 BAD = {
     "unknown-game": (["--game", "Pacmann"], "Atari game"),
+    "misspelt-game": (["--game", "Brekout"], "did you mean `Breakout`"),
     "level-5": (["--encoder-level", "5"], "plain RL"),
     "level-negative": (["--encoder-level", "-1"], "--encoder-level must be 0..4"),
     "encoder-critic-without-encoder": (["--encoder-level", "0", "--critic", "encoder"], "needs an encoder"),

@@ -26,7 +26,8 @@ class _Common:
     dims: int = 2
     """Degrees of freedom of N-D cart-pole (observation 4N, actions 2N)."""
     game: str = "Pong"
-    """Atari game (ALE name, e.g. Pong, Centipede, SpaceInvaders, MsPacman)."""
+    """Atari game: any ALE game with a <Game>NoFrameskip-v4 id, any case (Pong, Centipede, SpaceInvaders, Breakout,
+    Seaquest; a misspelt name lists them all)."""
     env: str = "Hopper-v4"
     """gymnasium environment id: MuJoCo (-v4 as the paper, or -v5), or for the gym family any registered
     environment with a flat Box observation (Acrobot-v1, Pendulum-v1)."""

@@ -3,14 +3,17 @@
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any, ClassVar
 
 from distillhub.errors import DistillhubError, InvalidDatasetError, UnknownNameError
 from distillhub.families.base import TaskFamily
 
-__all__ = ["ATARI_ACTIONS", "ATARI_PREPROCESSING", "AtariFamily", "atari_task", "game_of"]
+__all__ = ["ATARI_ACTIONS", "ATARI_PREPROCESSING", "AtariFamily", "ale_games", "atari_task", "canonical_game", "game_of",
+           "n_actions_of"]
 
-# minimal action sets of the paper's games
+# minimal action sets of the paper's games (the authors' files are read against these); any other game
+# ale-py registers a ``<Game>NoFrameskip-v4`` for has its minimal action set read off its ROM
 ATARI_ACTIONS = {"Centipede": 18, "MsPacman": 9, "Pong": 6, "SpaceInvaders": 6}
 ATARI_PREPROCESSING = (
     "NoFrameskip-v4 semantics, up to 30 no-ops at reset, frame skip 4 with max over the last two frames, "
@@ -21,20 +24,68 @@ PIPELINE_NAMES = ("ale-vector", "gymnasium")
 ARCHITECTURE = "nature-cnn (alpha_a)"
 
 
+@cache
+def ale_games() -> tuple[str, ...]:
+    """Every game with a ``<Game>NoFrameskip-v4`` id once ale-py registers its environments with
+    gymnasium (62 in ale-py 0.12); the paper's four alone where ale-py is not installed."""
+    try:
+        import ale_py
+        import gymnasium as gym
+    except ImportError:
+        return tuple(ATARI_ACTIONS)
+    gym.register_envs(ale_py)
+    return tuple(sorted(i.removesuffix(SUFFIX) for i in gym.registry if i.endswith(SUFFIX) and "/" not in i))
+
+
+def canonical_game(name: str) -> str | None:
+    """The ALE game a user's spelling names, any case (``breakout``, ``SPACEINVADERS``); None if none.
+    The paper's games resolve without importing ale-py."""
+    key = name.lower()
+    for games in (ATARI_ACTIONS, ale_games()):
+        found = next((g for g in games if g.lower() == key), None)
+        if found:
+            return found
+    return None
+
+
+@cache
+def n_actions_of(game: str) -> int:
+    """Size of ``game``'s minimal action set (``NoFrameskip-v4``'s ``full_action_space=False``), read off
+    its ROM for a game outside the paper's four."""
+    if game in ATARI_ACTIONS:
+        return ATARI_ACTIONS[game]
+    from ale_py import ALEInterface, LoggerMode, roms
+
+    from distillhub.envs.atari import ale_game_id
+
+    ALEInterface.setLoggerMode(LoggerMode.Error)
+    rom = roms.get_rom_path(ale_game_id(game))
+    if rom is None:
+        raise DistillhubError(f"ale-py here has no ROM for {game}; reinstall it: pip install -U ale-py")
+    ale = ALEInterface()
+    ale.loadROM(rom)
+    return len(ale.getMinimalActionSet())
+
+
 def atari_task(game: str, pipeline: str = "ale-vector"):
     """``pipeline`` is the preprocessing implementation a dataset was made with: ``ale-vector`` or
     ``gymnasium`` (the authors' AtariPreprocessing + FrameStackObservation); the evaluator uses it."""
     from distillhub.envs.tasks import Task
 
-    if game not in ATARI_ACTIONS:
-        raise UnknownNameError("Atari game", game, ATARI_ACTIONS)
+    if game not in ATARI_ACTIONS and game not in ale_games():
+        raise UnknownNameError("Atari game", game, ale_games())
     if pipeline not in PIPELINE_NAMES:
         raise InvalidDatasetError(f"card field `task.env_kwargs.pipeline` must be ale-vector or gymnasium, got {pipeline!r}",
                                   field="task.env_kwargs.pipeline")
     return Task(
         name=game.lower(), env_id=f"{game}{SUFFIX}", env_kwargs={"pipeline": pipeline}, obs_shape=(4, 84, 84),
-        n_actions=ATARI_ACTIONS[game], preprocessing=ATARI_PREPROCESSING, family="atari",
+        n_actions=n_actions_of(game), preprocessing=ATARI_PREPROCESSING, family="atari",
     )
+
+
+def _is_env_id(env_id: str) -> bool:
+    game = env_id.removesuffix(SUFFIX)
+    return env_id.endswith(SUFFIX) and (game in ATARI_ACTIONS or game in ale_games())
 
 
 def game_of(task) -> str:
@@ -65,34 +116,31 @@ class AtariFamily(TaskFamily):
 
     # ------------------------------------------------------------------ tasks
     def task_for_name(self, name: str):
-        for game in ATARI_ACTIONS:
-            if name == game.lower():
-                return atari_task(game)
-        return None
+        game = canonical_game(name) if name == name.lower() else None  # task names are lower case: pong
+        return atari_task(game) if game else None
 
     def task_for_env(self, env_id: str):
-        if env_id.endswith(SUFFIX) and env_id.removesuffix(SUFFIX) in ATARI_ACTIONS:
+        if _is_env_id(env_id):
             return atari_task(env_id.removesuffix(SUFFIX))
         return None
 
     def task_from_card(self, d: dict[str, Any]):
         env_id = d.get("env_id")
-        if not (isinstance(env_id, str) and env_id.endswith(SUFFIX) and env_id.removesuffix(SUFFIX) in ATARI_ACTIONS):
+        if not (isinstance(env_id, str) and _is_env_id(env_id)):
             return None
         return atari_task(env_id.removesuffix(SUFFIX), (d.get("env_kwargs") or {}).get("pipeline", "ale-vector"))
 
     def task_from_settings(self, settings):
-        game = {g.lower(): g for g in ATARI_ACTIONS}.get(settings.game.lower(), settings.game)
-        return atari_task(game, "gymnasium")
+        return atari_task(canonical_game(settings.game) or settings.game, "gymnasium")
 
     def settings_for_task(self, task):
         return {"game": game_of(task)}
 
     def known_names(self) -> list[str]:
-        return [g.lower() for g in ATARI_ACTIONS]
+        return [g.lower() for g in ale_games()]
 
     def known_env_ids(self) -> list[str]:
-        return [f"{g}{SUFFIX}" for g in ATARI_ACTIONS]
+        return [f"{g}{SUFFIX}" for g in ale_games()]
 
     def dataset_name(self, settings, task) -> str:
         level = f"-l{settings.encoder_level}" if settings.encoder_level else ""
