@@ -75,10 +75,19 @@ rows:
     cells:
       random agent: {random: spaceinvaders}
       l=3: {run: distillation/spaceinvaders-k10-l3-spread-s1}
-  - label: Space Invaders on the score, instances from play, entropy 0.01 (k = 10, inner lr 3, labels from 0, label lr 2e-2, rewards x 0.05 unclipped; bfloat16 on a CPU with AMX, 117 minutes)
+  - label: Space Invaders on the score, instances from play, entropy 0.01 (k = 10, inner lr 3, labels from 0, label lr 2e-2, rewards x 0.05 unclipped; bfloat16 on a CPU with AMX, 117 minutes; l=3 started from that l=4 set, stopped after 26 minutes, 427 meta-epochs)
     cells:
       random agent: {random: spaceinvaders}
       l=4: {run: distillation/spaceinvaders-k10-l4-spread-ent1}
+      l=3: {run: distillation/spaceinvaders-k10-l3-ladder-ent1}
+  - label: "Space Invaders, the same recipe, seed 1 (117 minutes, 2,079 meta-epochs; the set of meta-epoch 1,100 selected)"
+    cells:
+      random agent: {random: spaceinvaders}
+      l=4: {run: distillation/spaceinvaders-k10-l4-spread-ent1-s1}
+  - label: "Space Invaders, the same recipe, seed 2 (100 minutes, 1,786 meta-epochs; the set of meta-epoch 900 selected), bundled as spaceinvaders-k10-l4"
+    cells:
+      random agent: {random: spaceinvaders}
+      l=4: {run: distillation/spaceinvaders-k10-l4-spread-ent1-s2}
   - label: Space Invaders on clipped rewards, instances from play (k = 10, inner lr 3, labels from a standard normal, entropy 0.01; stopped after 24 minutes)
     cells:
       random agent: {random: spaceinvaders}

@@ -23,6 +23,9 @@ runs:
   - {label: "Space Invaders PPMO l=3 on the score, instances from play, seed 1 (float32)", run: distillation/spaceinvaders-k10-l3-spread-s1}
   - {label: "Space Invaders RL (PPO, float32)", run: distillation/ppo-spaceinvaders}
   - {label: "Space Invaders PPMO l=4 on the score, instances from play, entropy 0.01 (bfloat16, CPU with AMX)", run: distillation/spaceinvaders-k10-l4-spread-ent1}
+  - {label: "Space Invaders PPMO l=4 on the score, instances from play, entropy 0.01, seed 1 (bfloat16, CPU with AMX)", run: distillation/spaceinvaders-k10-l4-spread-ent1-s1}
+  - {label: "Space Invaders PPMO l=4 on the score, instances from play, entropy 0.01, seed 2 (bfloat16, CPU with AMX)", run: distillation/spaceinvaders-k10-l4-spread-ent1-s2}
+  - {label: "Space Invaders PPMO l=3 from the l=4 set (--init-from, bfloat16, CPU with AMX)", run: distillation/spaceinvaders-k10-l3-ladder-ent1}
   - {label: "Space Invaders PPMO l=4, clipped rewards, instances from play (bfloat16, CPU with AMX)", run: distillation/spaceinvaders-k10-l4-lr3-play}
   - {label: "Pong PPMO l=4, k=10, continuing episodes (bfloat16, CPU with AMX)", run: distillation/pong-k10-l4}
   - {label: "Pong RL (PPO, continuing episodes, bfloat16, CPU with AMX)", run: distillation/ppo-pong}
