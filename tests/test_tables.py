@@ -137,11 +137,16 @@ def test_reuse_copies_the_cells_whose_definition_is_saved_and_evaluates_the_rest
     assert first["cell_key"].notna().sum() == 2  # the random and the dataset cell carry their key
     write_results(exp, first, wide, tmp_path / "results")
     saved = tmp_path / "results" / "exp.json"
-    again, _ = run_experiment(exp, reuse=saved)
+    again, again_wide = run_experiment(exp, reuse=saved)
     assert again.attrs["reused"] == (2, 2)
     assert list(again["mean"]) == pytest.approx(list(first["mean"]), abs=1e-9)  # the JSON keeps 10 decimals
     assert list(again["seconds"]) == pytest.approx(list(first["seconds"]), abs=1e-3)
     assert all("reused" in n for n in again["note"][again["cell_key"].notna()])
+    # results that were themselves reused, reused again: each cell keeps one mark, not one per regeneration
+    write_results(exp, again, again_wide, tmp_path / "again")
+    twice, _ = run_experiment(exp, reuse=tmp_path / "again" / "exp.json")
+    assert twice.attrs["reused"] == (2, 2)
+    assert [n.count("reused:") for n in twice["note"][twice["cell_key"].notna()]] == [1, 1]
     # another distribution for the dataset cell: that cell is evaluated again, the random one copied
     definition["rows"][0]["cells"]["Ours"] = {"dataset": data, "distribution": "xe"}
     changed, _ = run_experiment(load_experiment(_definition(tmp_path, definition)), reuse=saved)

@@ -447,6 +447,18 @@ def cell_key(cell: dict[str, Any], opts: EvalOptions, dataset: Dataset | None) -
     return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+REUSED = "(reused: same cell in the saved results)"
+REUSED_LEGACY = "(reused: saved before cell keys; same row, column, size and seed)"
+
+
+def _marked(note: Any, mark: str) -> str:
+    """``note`` with ``mark`` once: a cell reused from results that were themselves reused keeps one mark."""
+    text = note if isinstance(note, str) else ""
+    for old in (REUSED, REUSED_LEGACY):
+        text = text.replace(old, "")
+    return " ".join(f"{' '.join(text.split())} {mark}".split())
+
+
 def saved_cell(saved: list[dict[str, Any]], key: str | None, label: str, col: str, opts: EvalOptions) -> dict | None:
     """The saved row to copy for a cell, if any: the one with the same :func:`cell_key`; a row saved before
     keys were recorded matches by row, column, cell size and seed (its note says so)."""
@@ -454,13 +466,13 @@ def saved_cell(saved: list[dict[str, Any]], key: str | None, label: str, col: st
         return None
     for row in saved:
         if row.get("cell_key") == key:
-            return {**row, "note": f"{row.get('note') or ''} (reused: same cell in the saved results)".strip()}
+            return {**row, "note": _marked(row.get("note"), REUSED)}
     for row in saved:
         if ("cell_key" not in row and row.get("dataset") == label and row.get("distribution") == col
                 and row.get("n_learners") == opts.n_learners and row.get("n_episodes") == opts.n_episodes
                 and row.get("seed") == opts.seed):
             return {**row, "cell_key": key,
-                    "note": f"{row.get('note') or ''} (reused: saved before cell keys; same row, column, size and seed)".strip()}
+                    "note": _marked(row.get("note"), REUSED_LEGACY)}
     return None
 
 
