@@ -140,7 +140,8 @@ class AtariFamily(TaskFamily):
         return [g.lower() for g in ale_games()]
 
     def known_env_ids(self) -> list[str]:
-        return [f"{g}{SUFFIX}" for g in ale_games()]
+        # the paper's four: an unknown --env lists ids of every family, and 62 Atari ones would bury the rest
+        return [f"{g}{SUFFIX}" for g in ATARI_ACTIONS]
 
     def dataset_name(self, settings, task) -> str:
         level = f"-l{settings.encoder_level}" if settings.encoder_level else ""
