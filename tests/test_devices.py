@@ -109,6 +109,7 @@ def test_checkpoints_hold_cpu_tensors_and_settings_hold_the_device(tmp_path):
     assert on_cpu(nested)["a"][0] is nested["a"][0] and isinstance(on_cpu(nested)["a"][1], tuple)
 
 
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 def test_gpu_check_tiny_on_the_cpu():
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     if authors_mirror() is not None:

@@ -99,6 +99,7 @@ def test_resume_with_other_settings_is_refused(tmp_path):
     assert proc.returncode == 2 and "seed" in proc.stderr
 
 
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 def test_ppo_baseline_runs_and_checkpoints(tmp_path):
     out = tmp_path / "ppo"
     proc = _cli("rl", "cartpole", "--dims", "1", "--epochs", "3", "--n-steps", "16", "--eval-every", "0",
@@ -112,6 +113,7 @@ def test_ppo_baseline_runs_and_checkpoints(tmp_path):
     assert "stopped at --epochs 2 with" in proc.stderr and "--resume and a larger --epochs" in proc.stderr
 
 
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 def test_ppo_may_resume_with_another_eval_every_and_trains_the_same(tmp_path):
     """How often PPO scores its policy may change on --resume (a long run's evaluations cost more as the policy
     survives longer): the periodic score plays copies on its own generator, so the training is the same bits."""

@@ -36,6 +36,7 @@ def test_mujoco_artifact_ships_log_std_and_frozen_normaliser(tmp_path):
     assert "frozen obs_mean/obs_var" in proc.stdout + proc.stderr
 
 
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 def test_atari_ladder_starts_from_the_level_above(tmp_path):
     l4, l3 = tmp_path / "l4", tmp_path / "l3"
     _cli("distill", *ATARI, "--meta-epochs", "2", "--out", str(l4), "--no-progress")

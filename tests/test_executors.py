@@ -181,6 +181,7 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the helper process through /proc")
 def test_ctrl_c_on_the_command_stops_its_helper_processes_too():
     """Ctrl-C (SIGINT to the `distillhub` process alone) while a helper is mid-cell: the command says
@@ -354,6 +355,7 @@ def test_a_worker_killed_mid_task_is_retried_and_the_cell_is_the_same(ray_cluste
     np.testing.assert_array_equal(out["cell"].scores, local.scores)
 
 
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 def test_two_distillation_seeds_through_ray_equal_two_local_runs(tmp_path, ray_cluster):
     from distillhub.dataset import Dataset
 

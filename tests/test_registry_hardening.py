@@ -244,6 +244,7 @@ def test_staging_left_by_a_killed_pull_is_cleaned_by_the_next_run(case, www, tmp
 
 
 # --------------------------------------------------------------------------------- 5. concurrent pulls
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 def test_concurrent_pulls_of_one_name_share_one_entry(www, tmp_path, monkeypatch, isolated_cache, capsys):
     n = 4
     with FileServer(www, gather=n, gather_s=10) as server:  # the first GETs are answered together: the pulls race
@@ -302,6 +303,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow  # ~10-25 s on 2 cores: keeps the default run under 10 minutes
 def test_unreachable_or_failing_hub_is_reported_as_such(tmp_path):
     """Not as "has no file dataset.safetensors": huggingface_hub's LocalEntryNotFoundError (it could not ask the
     server) is a subclass of EntryNotFoundError (the server said no). Both cases run at once: the client retries
