@@ -456,7 +456,7 @@ def _marked(note: Any, mark: str) -> str:
     text = note if isinstance(note, str) else ""
     for old in (REUSED, REUSED_LEGACY):
         text = text.replace(old, "")
-    return " ".join(f"{' '.join(text.split())} {mark}".split())
+    return " ".join(f"{text} {mark}".split())
 
 
 def saved_cell(saved: list[dict[str, Any]], key: str | None, label: str, col: str, opts: EvalOptions) -> dict | None:
