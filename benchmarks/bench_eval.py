@@ -27,7 +27,7 @@ import torch
 
 import distillhub.envs  # noqa: F401  (registers the environment)
 from distillhub.evaluate.core import evaluate
-from distillhub.evaluate.tables import load_experiment, run_experiment
+from distillhub.experiments import load_experiment, run_experiment
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward
 from distillhub.registry import load_dataset
@@ -73,13 +73,12 @@ def thread_rows(ds, load: int, repeats: int) -> list[dict]:
     try:
         time.sleep(1.0 if load else 0.0)
         for threads, label in ((1, "1 thread (the evaluator)"), (0, f"{default} threads (torch's default, before)")):
-            core.CHUNK_THREADS = threads
-            times = [evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0).seconds for _ in range(repeats)]
+            with core.chunk_threads(threads):
+                times = [evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0).seconds for _ in range(repeats)]
             policy = os.environ.get("OMP_WAIT_POLICY", "default")
             rows.append({"what": f"cell 100x100 lambda, {label}, OMP_WAIT_POLICY {policy}, {load} busy processes",
                          "seconds": f"{min(times):.2f}-{max(times):.2f}", "mean score": None})
     finally:
-        core.CHUNK_THREADS = 1
         for b in busy:
             b.kill()
     return rows

@@ -44,7 +44,7 @@ def _workload(name: str, args):
 
 
 def _time(plans, executor) -> tuple[float, np.ndarray]:
-    from distillhub.evaluate.tables import run_cells
+    from distillhub.evaluate.core import run_cells
 
     start = time.perf_counter()
     cells = run_cells(plans, executor)
@@ -85,14 +85,13 @@ def main() -> None:
         reference[w] = scores
         rows.append({"workload": w, "executor": "local, in process (1 thread)", "chunks": n, "seconds": seconds,
                      "chunks/s": n / seconds, "same scores": True})
-        threads, chunk_threads = torch.get_num_threads(), core.CHUNK_THREADS
+        threads = torch.get_num_threads()
         torch.set_num_threads(usable_cores())
-        core.CHUNK_THREADS = 0  # each chunk on the process's threads, as before issue 13
         try:
-            seconds, scores = _time(plans[w], LocalExecutor())
+            with core.chunk_threads(0):  # each chunk on the process's threads, as before issue 13
+                seconds, scores = _time(plans[w], LocalExecutor())
         finally:
             torch.set_num_threads(threads)
-            core.CHUNK_THREADS = chunk_threads
         rows.append({"workload": w, "executor": f"local, in process ({usable_cores()} threads, before #13)", "chunks": n,
                      "seconds": seconds, "chunks/s": n / seconds, "same scores": _same(scores, reference[w])})
         for when in ("cold", "warm"):

@@ -161,7 +161,7 @@ def atari_play(table: Table, dev: torch.device, sizes: Sizes, ds, pipeline: str,
 
 
 def kshot(table: Table, dev: torch.device, ds, label: str, paper: str = "") -> None:
-    from distillhub.distill.ppmo import kshot_seconds
+    from distillhub.evaluate.cost import kshot_seconds
 
     kshot_seconds(ds, "lambda", n=2, repeats=1, device=dev)  # warm-up (CUDA context, kernels)
     table.add(f"init + one-step training per learner: {label} (16 together)",

@@ -18,7 +18,9 @@ import sys
 import types
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from distillhub.constants import version
+
+__version__ = version()
 
 # public name -> (module, attribute)
 _LAZY: dict[str, tuple[str, str]] = {

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     import torch
 
     from distillhub.dataset import Dataset
-    from distillhub.envs.tasks import Task
+    from distillhub.tasks import Task
 
 __all__ = ["EvalOptions", "evaluate_df", "evaluate_grid_df", "load", "score", "train"]
 
@@ -76,13 +76,13 @@ def score(
     import pandas as pd
     import torch
 
-    from distillhub.envs.tasks import Task
     from distillhub.evaluate.core import cell_seeds
     from distillhub.evaluate.guards import cell_bytes, finite_policy
     from distillhub.evaluate.rollout import run_episodes
     from distillhub.evaluate.stats import summarize
     from distillhub.learners.modules import check_module, run_module
     from distillhub.limits import check_count, check_device, check_memory, check_seed
+    from distillhub.tasks import Task
 
     episodes, seed, dev = check_count(episodes, "episodes"), check_seed(seed), check_device(device)
     task = dataset_or_task if isinstance(dataset_or_task, Task) else _as_dataset(dataset_or_task).task

@@ -7,10 +7,12 @@ import os
 import stat
 from pathlib import Path
 
-__all__ = ["CARD_FILE", "TENSORS_FILE", "file_problem", "sha256_file"]
+__all__ = ["CARD_FILE", "PREVIEW_FILE", "TENSORS_FILE", "file_problem", "sha256_file"]
 
 TENSORS_FILE = "dataset.safetensors"
 CARD_FILE = "README.md"
+PREVIEW_FILE = "preview.png"
+"""The picture of the instances and their labels that a published artifact carries beside its card."""
 
 
 def file_problem(path: str | os.PathLike) -> str | None:

@@ -13,8 +13,9 @@ import sys
 # the user set is kept.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from distillhub.commands import curves, evaluate, fidelity, legacy, registry, training
+from distillhub.commands import curves, evaluate, fidelity, legacy, registry, site, training
 from distillhub.commands.base import Command, Parser
+from distillhub.constants import DEBUG, env
 from distillhub.errors import DistillhubError, one_line
 
 EPILOG = """examples:
@@ -30,6 +31,7 @@ EPILOG = """examples:
   distillhub fidelity cartpole-2d-k3 --space mlp --n-archs 200 --ppo-steps 100000 --seeds 3 --jobs 2
   distillhub table eval/table1.yaml --executor ray --ray-address auto
   distillhub distill cartpole --dims 2 --k 3 --seeds 0..4 --executor ray
+  distillhub site -o site && distillhub site --serve
 
 Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
 
@@ -38,17 +40,18 @@ Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
 COMMANDS: dict[str, Command] = {c.name: c for c in (
     evaluate.EVAL, evaluate.TABLE, legacy.IMPORT, training.DISTILL, training.RL, registry.LIST, registry.SEARCH,
     registry.SHOW, curves.CURVES, registry.PULL, registry.VERIFY, registry.RM, fidelity.FIDELITY, registry.PUSH,
+    site.SITE,
 )}
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``distillhub`` parser; each command's arguments are added when that command is parsed."""
-    from distillhub import __version__
+    from distillhub.constants import version
 
     p = Parser(prog="distillhub",
                description="Distilled reinforcement-learning datasets: evaluate, distil, import and tabulate.",
                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action="version", version=f"distillhub {__version__}")
+    p.add_argument("--version", action="version", version=f"distillhub {version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for command in COMMANDS.values():
         command.add_to(sub)
@@ -75,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a reader that left shows up here, as a BrokenPipeError
         return rc
     except DistillhubError as exc:
-        if os.environ.get("DISTILLHUB_DEBUG"):
+        if env(DEBUG):
             raise
         print(f"distillhub {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -84,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(devnull, sys.stdout.fileno())  # so the interpreter's final flush does not complain
         return 0
     except OSError as exc:  # the machine refused (a read-only or full disk, a file where a folder should be)
-        if os.environ.get("DISTILLHUB_DEBUG"):
+        if env(DEBUG):
             raise
         print(f"distillhub {args.command}: error: {one_line(_os_error(exc))}", file=sys.stderr)
         return 2

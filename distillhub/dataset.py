@@ -19,12 +19,12 @@ from safetensors.torch import save_file
 
 from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
 from distillhub.card import CARD_FORMAT, CITATION, Card, env_kwargs_text, parse_card, render_card, results_markdown
-from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
+from distillhub.tasks import Task, task_from_dict
 
 if TYPE_CHECKING:
-    from distillhub.protocols import Learners
+    from distillhub.learners.protocols import Learners
 
 _Learners = TypeVar("_Learners", bound="Learners")
 

@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from contextvars import ContextVar
 from typing import Any
 
+from distillhub.constants import MEMORY_LIMIT, env
 from distillhub.errors import InvalidArgumentError, MemoryLimitError
 
 __all__ = [
@@ -39,7 +40,7 @@ MAX_GRID_VALUES = 1024
 MAX_NAME_BYTES = 255
 """Longest file or folder name most file systems store (ext4, XFS, APFS, NTFS)."""
 
-ENV_VAR = "DISTILLHUB_MEMORY_LIMIT"
+ENV_VAR = MEMORY_LIMIT
 _LIMIT: ContextVar[int | None] = ContextVar("distillhub_memory_limit", default=None)
 _UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "kib": 2**10, "m": 10**6, "mb": 10**6, "mib": 2**20,
           "g": 10**9, "gb": 10**9, "gib": 2**30, "t": 10**12, "tb": 10**12, "tib": 2**40}
@@ -86,9 +87,9 @@ def memory_limit() -> tuple[int, str]:
     scoped = _LIMIT.get()
     if scoped is not None:
         return scoped, "--memory-limit"
-    env = os.environ.get(ENV_VAR)
-    if env:
-        return parse_size(env, what=ENV_VAR), ENV_VAR
+    value = env(ENV_VAR)
+    if value:
+        return parse_size(value, what=ENV_VAR), ENV_VAR
     total = _physical_memory()
     if total is None:
         return 8 * 10**9, f"a default of 8 GB; set {ENV_VAR} to change it"

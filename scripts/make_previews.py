@@ -21,7 +21,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from PIL import Image
 
 from distillhub.dataset import CARD_FILE, Dataset
-from distillhub.evaluate.tables import load_experiment
+from distillhub.experiments import load_experiment
 from distillhub.plots import (
     PREVIEW_FILE,
     card_text_with_preview,

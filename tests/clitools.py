@@ -22,7 +22,7 @@ def run_cli(*args: str, env: dict[str, str] | None = None, check: bool = True) -
 _FORK_SERVER = r"""
 import json, os, resource, signal, sys, traceback
 import distillhub.cli as cli
-import distillhub.evaluate.tables, distillhub.learners.distributions, distillhub.registry, distillhub.registry.legacy
+import distillhub.evaluate.tables, distillhub.experiments, distillhub.learners.distributions, distillhub.registry, distillhub.registry.legacy
 jobs, out = json.loads(sys.argv[1]), sys.argv[2]
 for name, job in jobs.items():
     sys.stdout.flush(); sys.stderr.flush()

@@ -207,9 +207,9 @@ def test_action_counts_are_the_minimal_action_sets_gymnasium_plays(game):
 
 
 def test_any_ale_game_resolves_by_name_env_id_or_spelling():
-    from distillhub.envs.tasks import parse_task, task_for_env
     from distillhub.errors import UnknownNameError
     from distillhub.families.atari import ale_games, atari_task, canonical_game
+    from distillhub.tasks import parse_task, task_for_env
 
     assert len(ale_games()) > 50 and {"Breakout", "Pong", "Seaquest"} <= set(ale_games())
     breakout = parse_task("breakout")

@@ -126,7 +126,7 @@ def test_auto_precision_is_chosen_for_the_device_and_a_resume_keeps_the_saved_on
     """Atari's default ``--precision auto`` trains in bfloat16 only where the device computes it natively
     (on CPUs without AMX / AVX512-BF16 torch emulates it, and it is slower); the run records the choice, and a
     resume under ``auto`` keeps the checkpoint's precision, while an explicit other precision is refused."""
-    from distillhub.distill.common import fast_bfloat16, resolve_precision
+    from distillhub.precision import fast_bfloat16, resolve_precision
 
     native = fast_bfloat16("cpu")
     assert resolve_precision("auto", "cpu") == ("bfloat16" if native else "float32")
@@ -278,8 +278,8 @@ def test_shared_encoder_rollout_equals_separate_policy_and_critic_calls(tmp_path
 
 def test_init_from_a_dataset_of_another_game_is_refused(tmp_path):
     from distillhub.dataset import Dataset
-    from distillhub.distill.policies import init_encoder
-    from distillhub.envs.tasks import atari_task
+    from distillhub.families.atari import atari_task
+    from distillhub.policies import init_encoder
 
     enc = {k: v.detach() for k, v in init_encoder(4, torch.Generator().manual_seed(0)).items()}
     ds = Dataset.from_tensors(torch.rand(4, 4, 84, 84), torch.randn(4, 6), 0.02, atari_task("SpaceInvaders", "gymnasium"),

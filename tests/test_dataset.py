@@ -15,8 +15,8 @@ from safetensors.torch import load_file, save_file
 
 from distillhub.card import parse_card, render_card
 from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset, default_body
-from distillhub.envs import cartpole_task
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnsafeFileError
+from distillhub.families.cartpole import cartpole_task
 from distillhub.registry.legacy import import_legacy, safe_torch_load
 
 MARKER = "DISTILLHUB-TEST-PAYLOAD-EXECUTED"

@@ -180,8 +180,9 @@ def test_ppo_and_atari_encoder_on_cuda(tmp_path):
 
 @CUDA
 def test_batched_ppo_on_cuda_agrees_with_the_cpu():
-    from distillhub.envs.tasks import cartpole_task
-    from distillhub.fidelity.ppo import PPOConfig, train_policies
+    from distillhub.families.cartpole import cartpole_task
+    from distillhub.fidelity.batched_ppo import train_policies
+    from distillhub.fidelity.ppo import PPOConfig
     from distillhub.learners.spec import LearnerSpec
 
     members = [(LearnerSpec.parse("mlp(L=1,h=8)"), 0), (LearnerSpec.parse("mlp(L=2,h=16)"), 1)]

@@ -11,7 +11,8 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-from distillhub.envs import ENV_ID, BatchedNDCartPole, NDCartPoleEnv
+from distillhub.envs import ENV_ID
+from distillhub.envs.cartpole import BatchedNDCartPole, NDCartPoleEnv
 
 DIMS = [1, 2, 3, 4, 5]
 

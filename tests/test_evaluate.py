@@ -71,7 +71,7 @@ def test_arch_grid_reproduces_table5_rows_0_to_2(cp2d):
 
 
 def test_random_agent_scores_like_uniform_random_cartpole():
-    from distillhub.envs.tasks import cartpole_task
+    from distillhub.families.cartpole import cartpole_task
 
     r = evaluate_random(cartpole_task(1), n_agents=20, n_episodes=50)
     assert 19 < r.stats["mean"] < 25  # CartPole-v1's random agent averages about 22

@@ -128,7 +128,7 @@ def test_auto_shares_the_jobs_with_helper_processes_and_gets_the_same_bits(cartp
     """``processes="auto"`` (the command line's default): this process and a helper process take chunks
     from one queue; every chunk runs on one thread wherever it runs, so the cells are the in-process cells
     bit for bit, cart-pole and MuJoCo (whose cells are one chunk each) alike, and again when the kept helpers serve a second run."""
-    from distillhub.evaluate.tables import run_cells
+    from distillhub.evaluate.core import run_cells
     from distillhub.executors.local import _HELPERS, usable_cores
 
     reacher = load("reacher-k64")
@@ -381,7 +381,7 @@ def test_seeds_run_one_by_one_and_a_runs_cell_aggregates_over_their_folders(tmp_
     import json
     import statistics
 
-    from distillhub.evaluate.tables import load_experiment, run_experiment
+    from distillhub.experiments import load_experiment, run_experiment
 
     proc = run_cli("rl", "cartpole", "--dims", "1", "--n-steps", "16", "--n-envs", "4", "--minibatch", "32",
                    "--epochs", "3", "--eval-every", "0", "--final-learners", "3", "--final-episodes", "2",

@@ -20,17 +20,19 @@ import yaml
 
 import distillhub as dh
 from distillhub.cli import main
-from distillhub.envs.tasks import Task, cartpole_task
 from distillhub.errors import DistillhubError, InvalidSettingsError, InvalidSpecError, UnsupportedTaskError
 from distillhub.families import TaskFamily, register_family
+from distillhub.families.cartpole import cartpole_task
+from distillhub.fidelity.batched_ppo import BatchedPPO, train_policies
 from distillhub.fidelity.groundtruth import cache_dir, ground_truth
 from distillhub.fidelity.metrics import METRICS, bootstrap_metrics, noise_ceiling, rank_metrics, seed_splits
-from distillhub.fidelity.ppo import BatchedPPO, PPOConfig, train_policies
+from distillhub.fidelity.ppo import PPOConfig
 from distillhub.fidelity.proxies import one_step_scores, random_dataset, synflow
 from distillhub.fidelity.study import FidelitySettings, run_fidelity
 from distillhub.learners.distributions import get_distribution
 from distillhub.learners.space import SearchSpace, load_space
 from distillhub.learners.spec import LearnerSpec
+from distillhub.tasks import Task
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = cartpole_task(2)
@@ -289,7 +291,7 @@ def test_an_atari_ground_truth_policy_trains_and_plays_its_own_game(isolated_cac
     """Atari's ground truth is one ``distillhub rl atari`` run per policy: the settings name the dataset's game
     (not the settings' default, Pong), and the policy is scored in that game."""
     from distillhub.distill.ppmo import task_of
-    from distillhub.envs.tasks import atari_task
+    from distillhub.families.atari import atari_task
     from distillhub.fidelity.ppo import ppo_settings, train_one
 
     task, spec = atari_task("Centipede"), LearnerSpec.parse("nature_cnn(act=tanh,init=xavier)")
@@ -312,7 +314,7 @@ def test_a_mujoco_ground_truth_policy_is_the_policy_distillhub_rl_trains(isolate
     the command trains it, and cached like the batched ones."""
     import csv
 
-    from distillhub.envs.tasks import mujoco_task
+    from distillhub.families.mujoco import mujoco_task
     from distillhub.fidelity.ppo import effective_config, ppo_settings, train_one
 
     task, spec = mujoco_task("Reacher"), LearnerSpec(L=1, h=16, act="tanh")
@@ -530,7 +532,7 @@ def test_cli_dataset_without_rl_trainer(tmp_path, capsys, no_trainer_family):
 
 def test_an_atari_study_takes_the_cnn_space_and_refuses_the_mlp_one(tmp_path, capsys):
     from distillhub.dataset import Dataset
-    from distillhub.envs.tasks import atari_task
+    from distillhub.families.atari import atari_task
 
     ds = Dataset.from_tensors(torch.rand(4, 4, 84, 84), torch.randn(4, 6), 0.02, atari_task("Pong", "gymnasium"),
                               name="pong-k4", provenance={"kind": "distilled", "algorithm": "ppmo"})

@@ -40,7 +40,7 @@ from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import evaluate
 from distillhub.evaluate.guards import preflight
-from distillhub.evaluate.tables import _dataset_ref, load_experiment, run_experiment
+from distillhub.experiments import dataset_ref, load_experiment, run_experiment
 from distillhub.learners.distributions import get_distribution, grid_distributions, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import memory_limit_of
@@ -463,7 +463,7 @@ def check_table_definition(text, raw):
                 cells = [exp.distributions] if exp.kind == "table" else [
                     [d for *_, d in grid_distributions(parse_arch_grid(exp.grid))]]
                 for entry in exp.datasets[:2]:
-                    ds = outcome(lambda entry=entry: _dataset_ref(exp, entry))
+                    ds = outcome(lambda entry=entry: dataset_ref(exp, entry))
                     for dist in (cells[0][:16] if ds is not None else []):
                         outcome(lambda dist=dist, ds=ds: preflight(
                             ds, get_distribution(dist) if isinstance(dist, str) else dist,

@@ -13,11 +13,11 @@ import pytest
 import torch
 
 from distillhub.dataset import Dataset
-from distillhub.envs.tasks import parse_task, task_for_env, task_from_dict
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import evaluate, evaluate_random
 from distillhub.families import TaskFamily, families, get_family, register_family
 from distillhub.families.gym import GymTrainEnv
+from distillhub.tasks import parse_task, task_for_env, task_from_dict
 
 
 def test_tasks_come_from_the_environment_spaces():
@@ -132,7 +132,7 @@ class _Toy(TaskFamily):
     name = "toy"
 
     def task_for_name(self, name):
-        from distillhub.envs.tasks import Task
+        from distillhub.tasks import Task
 
         return Task(name="toy", env_id="Toy-v0", obs_shape=(2,), n_actions=2, family="toy") if name == "toy" else None
 

@@ -28,7 +28,6 @@ from safetensors.torch import load_file
 import distillhub as dh
 from distillhub.card import parse_card, render_card
 from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset
-from distillhub.envs.tasks import atari_task, cartpole_task
 from distillhub.errors import (
     DistillhubError,
     InvalidArgumentError,
@@ -40,6 +39,8 @@ from distillhub.errors import (
 )
 from distillhub.evaluate.core import evaluate, score_policies
 from distillhub.evaluate.stats import summarize
+from distillhub.families.atari import atari_task
+from distillhub.families.cartpole import cartpole_task
 from distillhub.learners.distributions import Distribution, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_memory, memory_limit, memory_limit_of, parse_size

@@ -3,9 +3,9 @@
 import torch
 
 from distillhub.distill.common import clipped_surrogate
-from distillhub.distill.policies import categorical
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward, sgd_step
+from distillhub.policies import categorical
 
 
 def _outer_loss(theta0, x, y, lr, obs, actions, old_logp, adv, act):
@@ -93,8 +93,8 @@ def test_continuous_meta_gradient_mean_and_log_std_paths():
     """PPMO's Gaussian path (the code distillation runs): one SGD step on MSE(mean(x), y) +
     MSE(log_std, y_logstd), then PPO's clipped loss on Normal(mean, exp(log_std)) log-probabilities."""
     from distillhub.distill.common import clipped_surrogate
-    from distillhub.distill.policies import DistilledData, GaussianLearner
-    from distillhub.envs.tasks import mujoco_task
+    from distillhub.families.mujoco import mujoco_task
+    from distillhub.policies import DistilledData, GaussianLearner
 
     task = mujoco_task("Hopper")  # 11 observations, 3 actions
     learner = GaussianLearner(task)
@@ -127,8 +127,8 @@ def test_atari_meta_gradient_into_dataset_and_encoder():
     """Encoder rollback (Algorithm 2) at level 2: the learner (conv2, fc0, fc1) trains one step on
     encoder(x); the outer PPO loss reaches x, y, inner_lr and the encoder's two conv layers."""
     from distillhub.distill.common import clipped_surrogate
-    from distillhub.distill.policies import CNNLearner, DistilledData, init_encoder
-    from distillhub.envs.tasks import atari_task
+    from distillhub.families.atari import atari_task
+    from distillhub.policies import CNNLearner, DistilledData, init_encoder
 
     task = atari_task("Pong")
     learner = CNNLearner(task, level=2)

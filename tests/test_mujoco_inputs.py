@@ -12,9 +12,11 @@ from safetensors.torch import save_file
 
 from distillhub.card import parse_card, render_card
 from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset
-from distillhub.envs.tasks import MUJOCO_V4, MUJOCO_V5, mujoco_task, parse_task, task_for_env, task_from_dict
 from distillhub.errors import DistillhubError, InvalidDatasetError, UnknownNameError
-from distillhub.evaluate.core import evaluate, scoring_task
+from distillhub.evaluate.core import evaluate
+from distillhub.evaluate.play import scoring_task
+from distillhub.families.mujoco import MUJOCO_V4, MUJOCO_V5, mujoco_task
+from distillhub.tasks import parse_task, task_for_env, task_from_dict
 
 try:
     from clitools import run_cli

@@ -19,12 +19,12 @@ from matplotlib.image import imread
 
 from distillhub.cli import main
 from distillhub.dataset import Dataset
-from distillhub.envs.tasks import atari_task
 from distillhub.errors import OutputPathError
+from distillhub.families.atari import atari_task
 from distillhub.plots import (
     PREVIEW_FILE,
     card_text_with_preview,
-    check_output,
+    check_png_path,
     curves_figure,
     dataset_figure,
     figure_pixels,
@@ -41,7 +41,7 @@ RESULTS = ROOT / "eval" / "results"
 
 
 def _atari(level: int, game: str = "Pong", k: int = 4) -> Dataset:
-    from distillhub.distill.policies import init_encoder
+    from distillhub.policies import init_encoder
 
     g = torch.Generator().manual_seed(level)
     task = atari_task(game)
@@ -101,7 +101,7 @@ def test_mujoco_std_is_the_one_step_log_std():
     ds = load_dataset("reacher-k64")
     a = ds.task.n_actions
     expected = torch.exp(2 * ds.inner_lr * ds.extras["y_logstd"].reshape(-1) / a)
-    from distillhub.distill.policies import GaussianLearner  # noqa: F401 - the formula's source
+    from distillhub.policies import GaussianLearner  # noqa: F401 - the formula's source
 
     fig = ds.plot()
     bars = [p.get_height() for ax in fig.axes if ax.get_title() == "shared std of every action" for p in ax.patches]
@@ -109,7 +109,7 @@ def test_mujoco_std_is_the_one_step_log_std():
 
 
 def test_observation_names_fall_back_to_indices():
-    from distillhub.envs.tasks import mujoco_task
+    from distillhub.families.mujoco import mujoco_task
 
     assert mujoco_observation_names(mujoco_task("Hopper"))[:2] == ["z", "angle"]
     assert len(mujoco_observation_names(mujoco_task("Reacher", "v5"))) == 10
@@ -143,7 +143,7 @@ def test_table_figures(tmp_path):
 
 @pytest.mark.parametrize("name", ["table1", "table4", "table5"])
 def test_table_plots_from_saved_results(name, tmp_path):
-    from distillhub.evaluate.tables import load_experiment
+    from distillhub.experiments import load_experiment
 
     shutil.copy(RESULTS / f"{name}.csv", tmp_path)
     png = table_plot_from_results(load_experiment(ROOT / "eval" / f"{name}.yaml"), tmp_path)
@@ -204,7 +204,7 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, capsys):
     assert not list((tmp_path / "read-only").iterdir())  # nothing half-written
     assert isinstance(OutputPathError("x"), OSError)
     with pytest.raises(OutputPathError):
-        check_output(tmp_path / "absent" / "y.png")
+        check_png_path(tmp_path / "absent" / "y.png")
 
 
 def test_bad_output_through_the_real_cli(tmp_path):

@@ -1,4 +1,4 @@
-"""Every implementation satisfies its named contract (:mod:`distillhub.protocols`): the batched evaluation
+"""Every implementation satisfies its named contract (:mod:`distillhub.envs.protocols`, :mod:`distillhub.learners.protocols`, :mod:`distillhub.distill.protocols`): the batched evaluation
 envs, the training envs, the learner batches and the runs. ``isinstance`` checks the members exist (and
 ``run_episodes`` no longer probes for them); :func:`_static` lets a type checker hold the signatures."""
 
@@ -13,15 +13,17 @@ import torch
 
 from distillhub.distill.ppmo import PPMORun
 from distillhub.distill.ppo import PPORun
+from distillhub.distill.protocols import Run, RunSettings
 from distillhub.distill.settings import PPMOSettings, PPOSettings
 from distillhub.envs.cartpole import BatchedNDCartPole
-from distillhub.envs.tasks import parse_task, task_for_env
+from distillhub.envs.protocols import BatchedEnv, EnvPart, PipelinedEnv, TrainEnv
 from distillhub.envs.training import CartPoleTrainEnv
 from distillhub.envs.vector import EpisodeBatch, VectorEpisodes
 from distillhub.families.gym import GymEpisodes, GymTrainEnv
+from distillhub.learners.protocols import Learners
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import LearnerBatch
-from distillhub.protocols import BatchedEnv, EnvPart, Learners, PipelinedEnv, Run, RunSettings, TrainEnv
+from distillhub.tasks import parse_task, task_for_env
 
 if TYPE_CHECKING:
     from distillhub.envs.atari import BatchedAtari, EmulatorPart
@@ -127,5 +129,5 @@ def test_runs(tmp_path):
 
 
 def test_the_protocols_import_no_torch():
-    code = "import sys, distillhub.protocols; assert 'torch' not in sys.modules, 'torch imported'"
+    code = "import sys, distillhub.envs.protocols, distillhub.learners.protocols, distillhub.distill.protocols; assert 'torch' not in sys.modules, 'torch imported'"
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -216,7 +216,7 @@ def _index_values(prefix: str):
 @pytest.mark.slow
 @pytest.mark.parametrize("cmd", [c for b in BLOCKS for c in _commands(b) if c.split()[1] == "table"])
 def test_readme_table_commands(cmd, tmp_path):
-    from distillhub.evaluate.tables import load_experiment
+    from distillhub.experiments import load_experiment
 
     exp = load_experiment(ROOT / shlex.split(cmd)[2])
     proc = _run(f"{cmd} --results-dir {tmp_path}", mirror=authors_mirror())

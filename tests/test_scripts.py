@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 
 from distillhub.dataset import Dataset
-from distillhub.envs import cartpole_task
+from distillhub.families.cartpole import cartpole_task
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "instance_diversity.py"

@@ -8,7 +8,8 @@ import pytest
 import yaml
 
 from distillhub.errors import DistillhubError
-from distillhub.evaluate.tables import convergence_epoch, load_experiment, render, run_experiment
+from distillhub.evaluate.tables import render
+from distillhub.experiments import convergence_epoch, load_experiment, run_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -123,7 +124,7 @@ def test_reuse_copies_the_cells_whose_definition_is_saved_and_evaluates_the_rest
     evaluation), a changed cell is evaluated again, a row saved before cell keys matches by row, column, size and
     seed, and --reuse on another kind or without saved results is one line, exit code 2."""
     from distillhub.cli import main
-    from distillhub.evaluate.tables import write_results
+    from distillhub.experiments import write_results
 
     data = str(ROOT / "distillhub/data/cartpole-2d-k3")
     _write_run(tmp_path / "runs/ppmo")

@@ -6,7 +6,8 @@ library function and prints (:class:`~distillhub.commands.base.Command`).
 - :mod:`.training`: ``distill``, ``rl``;
 - :mod:`.registry`: ``list``, ``search``, ``show``, ``pull``, ``verify``, ``rm``, ``push``;
 - :mod:`.fidelity`: ``fidelity``;
-- :mod:`.curves`: ``curves``.
+- :mod:`.curves`: ``curves``;
+- :mod:`.site`: ``site``.
 
 Nothing here imports torch, pandas or scipy at import time: a command imports what it uses when it runs.
 """

@@ -12,7 +12,7 @@ from typing import Any, NoReturn
 
 from distillhub.errors import DistillhubError
 
-__all__ = ["Command", "Parser", "add_memory_arg", "add_output_args", "check_output", "emit", "positive", "seed", "size"]
+__all__ = ["Command", "Parser", "add_memory_arg", "add_output_args", "check_output_file", "emit", "positive", "seed", "size"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -137,7 +137,7 @@ def executor_from(args: argparse.Namespace, *, auto: bool = False):
     return get_executor(name, address=address, workers=workers)
 
 
-def check_output(path: str | None) -> None:
+def check_output_file(path: str | None) -> None:
     """Refuse an ``--output`` that cannot be written before any work is done: a folder, a file whose
     folder is a file, a name too long, a folder that is not writable."""
     if not path:

@@ -10,7 +10,7 @@ from distillhub.commands.base import (
     Parser,
     add_executor_args,
     add_output_args,
-    check_output,
+    check_output_file,
     emit,
     executor_from,
     positive,
@@ -79,18 +79,18 @@ def eval_options(args: argparse.Namespace):
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from distillhub.envs.tasks import task_for_env
     from distillhub.evaluate.tables import evaluate_arch_grid, evaluate_table, grid_pivot, render_eval
     from distillhub.learners.distributions import get_distribution, parse_arch_grid
     from distillhub.learners.spec import LearnerSpec
     from distillhub.limits import check_device, check_name
     from distillhub.registry import load_dataset
+    from distillhub.tasks import task_for_env
 
     opts = eval_options(args)
     if args.env:
         opts = opts.replace(env=task_for_env(args.env))  # a bad --env fails before anything loads
     check_device(args.device)
-    check_output(args.output)
+    check_output_file(args.output)
     for d in args.datasets:  # `eval ""` would otherwise load the current folder
         if not d.strip():
             raise InvalidSpecError("DATASET is empty; name a dataset (cartpole-2d-k3), a folder or a .pt file")
@@ -123,9 +123,40 @@ def run_eval(args: argparse.Namespace) -> int:
         if not names:
             raise InvalidSpecError("--dist is empty; name at least one distribution, e.g. --dist lambda")
         dists = [get_distribution(n) for n in names]  # fail on a bad name before loading or running anything
-        long = evaluate_table(load_all(), dists, opts, progress=progress, executor=executor)
-    emit(render_eval(long, wide, args.format), args.output)
+        datasets = load_all()
+        long = evaluate_table(datasets, dists, opts, progress=progress, executor=executor)
+    long = with_normalised(long, {ds.name: ds.task.name for ds in datasets})
+    emit(render_eval(long, wide, args.format) + normalised_text(long, args.format), args.output)
     return 0
+
+
+def with_normalised(long, tasks: dict[str, str]):
+    """``long`` with two more columns: ``normalised``, each row's mean as ``100 * (score - random) / (reference -
+    random)`` by its task's reference scores (:mod:`distillhub.references`), and ``reference``, what it was
+    normalised by, or why it has no value (a task without an RL reference gets none, never an invented one)."""
+    import math
+
+    from distillhub.references import normalise
+
+    rows = [normalise(tasks.get(name, ""), None if math.isnan(mean) else float(mean))  # NaN: no learner could act
+            for name, mean in zip(long["dataset"], long["mean"])]
+    return long.assign(normalised=[n.value for n in rows], reference=[n.label for n in rows])
+
+
+def normalised_text(long, fmt: str) -> str:
+    """The terminal table's normalised scores, each with its reference (csv, json, md and latex carry the columns)."""
+    if fmt != "table" or "normalised" not in long.columns:
+        return ""
+    import math
+
+    from distillhub.references import FORMULA
+
+    keep = [c for c in ("dataset", "distribution", "L", "h") if c in long.columns]
+    shown = long[keep + ["normalised", "reference"]].copy()
+    shown["normalised"] = [f"{v:.1f}" if v is not None and not math.isnan(v) else "—" for v in shown["normalised"]]
+    width = max(len(r) for r in shown["reference"])
+    text = shown.to_string(index=False, formatters={"reference": lambda r: r.ljust(width)})
+    return f"\nnormalised = {FORMULA}:\n" + "\n".join(line.rstrip() for line in text.splitlines()) + "\n"
 
 
 def _table_args(t: Parser) -> None:
@@ -148,12 +179,13 @@ def _table_args(t: Parser) -> None:
 def run_table(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from distillhub.evaluate.tables import load_experiment, render, run_experiment, write_results
+    from distillhub.evaluate.tables import render
+    from distillhub.experiments import load_experiment, run_experiment, write_results
     from distillhub.limits import check_device
 
     exp = load_experiment(args.experiment)
     check_device(args.device)
-    check_output(args.output)
+    check_output_file(args.output)
     out_dir = Path(args.results_dir) if args.results_dir else exp.results_dir
     if args.plot_only:
         from distillhub.plots import table_plot_from_results

@@ -6,10 +6,16 @@ They import neither torch nor scipy until a dataset is loaded, so that they answ
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from distillhub.commands.base import Command, Parser, positive
 from distillhub.errors import InvalidSpecError
 from distillhub.registry.index import NAMESPACES
+
+if TYPE_CHECKING:
+    from distillhub.dataset import Dataset
 
 
 def _print_frame(df, as_json: bool, empty: str) -> None:
@@ -32,9 +38,28 @@ def _list_args(ls: Parser) -> None:
 def run_list(args: argparse.Namespace) -> int:
     from distillhub.registry.ops import list_datasets
 
-    df = list_datasets(task=args.task, k=args.k, namespace=args.namespace, tag=args.tag)
-    _print_frame(df.drop(columns=["tags"]) if not args.json else df, args.json, "no dataset matches")
+    df = with_normalised(list_datasets(task=args.task, k=args.k, namespace=args.namespace, tag=args.tag))
+    _print_frame(df.drop(columns=["tags", "reference"]) if not args.json else df, args.json, "no dataset matches")
     return 0
+
+
+def with_normalised(df):
+    """The listing with each card's recorded score normalised by its task's references (``normalised``, blank
+    where the task has none or the card records no score) and what it was normalised by (``reference``)."""
+    from distillhub.references import normalise, recorded_result
+    from distillhub.registry.index import load_index
+
+    index = load_index()
+    rows = []
+    for name in df["name"]:
+        meta = index[name].card.meta
+        result = recorded_result(meta)
+        rows.append(normalise(str(meta["task"].get("name")), result["mean"] if result else None))
+    at = list(df.columns).index("lambda") + 1 if "lambda" in df.columns else len(df.columns)
+    df = df.copy()
+    df.insert(at, "normalised", [f"{n.value:.1f}" if n.value is not None else "" for n in rows])
+    df["reference"] = [n.label for n in rows]
+    return df
 
 
 def _search_args(se: Parser) -> None:
@@ -60,11 +85,9 @@ def _show_args(sh: Parser) -> None:
 
 def run_show(args: argparse.Namespace) -> int:
     if args.plot or args.output:
-        from distillhub.plots import write_dataset_plot
-
         if not args.plot:
             raise InvalidSpecError("-o/--output names the --plot picture: add --plot")
-        path, (w, h), ds = write_dataset_plot(args.name, args.output)
+        path, (w, h), ds = _write_dataset_plot(args.name, args.output)
         print(f"wrote {path} ({w} x {h} px): {ds.name}, sha256 {ds.card.meta.get('sha256', '')[:16]}…")
         return 0
     from distillhub.card import card_summary
@@ -147,8 +170,9 @@ def run_push(args: argparse.Namespace) -> int:
 LIST = Command(
     "list", help="list the registered datasets",
     description="List the datasets of the registry index (cards/): ours (distillhub/...) and the "
-    "paper authors' (rl2sl/...), with task, k, encoder level, source, whether cached, and the "
-    "lambda score recorded in the card.",
+    "paper authors' (rl2sl/...), with task, k, encoder level, source, whether cached, the "
+    "lambda score recorded in the card, and that score normalised by the task's random agent and RL reference "
+    "(100 * (score - random) / (reference - random); --json names the reference, or why there is none).",
     build=_list_args, run=run_list,
 )
 SEARCH = Command("search", help="search the registry by text",
@@ -183,3 +207,19 @@ PUSH = Command(
     "HF_ENDPOINT selects the server, HF_TOKEN (or --token) authenticates.",
     build=_push_args, run=run_push,
 )
+
+
+def _write_dataset_plot(ref: str | os.PathLike, output: str | os.PathLike | None = None, *,
+                       max_instances: int | None = None) -> tuple[Path, tuple[int, int], Dataset]:
+    """Load ``ref`` (a name, pulled on first use, or a dataset folder), draw it with
+    :func:`dataset_figure` and write ``output`` (default ``./NAME.png``); returns the path, its pixel
+    size and the dataset drawn."""
+    from distillhub.plots import check_png_path, dataset_figure, figure_pixels, save_figure
+    from distillhub.registry import load_dataset
+
+    if output is not None:
+        check_png_path(output)  # before anything is pulled or drawn
+    ds = load_dataset(ref)
+    fig = dataset_figure(ds, max_instances=max_instances)
+    path = save_figure(fig, output if output is not None else f"{ds.name.replace('/', '-')}.png")
+    return path, figure_pixels(fig), ds

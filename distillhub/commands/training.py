@@ -153,7 +153,7 @@ def _many(algorithm: str, settings, base: Path, args: argparse.Namespace) -> int
         print(f"{job.label}: {sm['name']} {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± "
               f"{r['std']:.1f} after {sm['epochs']} epochs ({sm['seconds']:.1f} s); run folder {sm['out']}")
     if not ladder and len(summaries) > 1:
-        agg = multirun.summarise(summaries)
+        agg = multirun.summarise_runs(summaries)
         print(f"over {agg['n_runs']} seeds: {agg['mean']:.1f} ± {agg['std']:.1f} (mean ± std of the runs' means)")
     return 0
 

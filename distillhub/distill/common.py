@@ -6,7 +6,6 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from itertools import pairwise
 from typing import TYPE_CHECKING
 
 import torch
@@ -15,64 +14,10 @@ from torch import nn
 from distillhub.evaluate.rollout import sample_actions
 
 if TYPE_CHECKING:
-    from distillhub.protocols import TrainEnv
+    from distillhub.envs.protocols import TrainEnv
 
-__all__ = ["EpisodeTracker", "Rollout", "autocast", "clipped_surrogate", "collect_rollout", "gae", "mean_of",
-           "mlp_critic", "resolve_precision", "to_cpu"]
-
-
-def autocast(precision: str, device: str | torch.device = "cpu"):
-    """The forward passes' compute dtype as a context: ``torch.autocast`` for ``bfloat16`` (matmuls and
-    convolutions in bfloat16, reductions and losses in float32), nothing for ``float32``. The names are
-    the evaluator's ``--precision`` choices, or ``auto`` (:func:`resolve_precision`)."""
-    import contextlib
-
-    from distillhub.errors import DistillhubError
-    from distillhub.evaluate.core import PRECISIONS
-
-    precision = resolve_precision(precision, device)
-    if precision not in PRECISIONS:
-        raise DistillhubError(f"--precision must be one of {', '.join(PRECISIONS)} or auto, got `{precision}`")
-    dtype = PRECISIONS[precision]
-    if dtype == torch.float32:
-        return contextlib.nullcontext()
-    return torch.autocast(torch.device(device).type, dtype=dtype)
-
-
-def fast_bfloat16(device: str | torch.device = "cpu") -> bool:
-    """Whether ``device`` runs bfloat16 convolutions and matmuls natively: a CUDA device that supports
-    bfloat16, or a CPU with AMX or AVX512-BF16. Elsewhere torch emulates them, and bfloat16 is slower than
-    float32 (Atari's level-4 training step: about 1.5x on an AVX512 Xeon without either)."""
-    dev = torch.device(device)
-    if dev.type == "cuda":
-        return torch.cuda.is_bf16_supported()
-    cpu = torch.cpu
-    return bool(getattr(cpu, "_is_amx_tile_supported", lambda: False)()
-                or getattr(cpu, "_is_avx512_bf16_supported", lambda: False)())
-
-
-def resolve_precision(precision: str, device: str | torch.device = "cpu") -> str:
-    """``--precision auto``: bfloat16 where ``device`` computes it natively (:func:`fast_bfloat16`), else
-    float32. Any other name is returned as it is (:func:`autocast` checks it)."""
-    if precision != "auto":
-        return precision
-    return "bfloat16" if fast_bfloat16(device) else "float32"
-
-
-def mlp_critic(obs_dim: int, generator: torch.Generator, *, h: int = 64, L: int = 2) -> nn.Sequential:
-    """The alpha_c-shaped value network: tanh MLP, orthogonal init, output gain 1.0."""
-    widths = [obs_dim] + [h] * L + [1]
-    layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(pairwise(widths)):
-        lin = nn.Linear(a, b)
-        last = i == len(widths) - 2
-        with torch.no_grad():
-            nn.init.orthogonal_(lin.weight, gain=1.0 if last else math.sqrt(2), generator=generator)
-            lin.bias.zero_()
-        layers.append(lin)
-        if not last:
-            layers.append(nn.Tanh())
-    return nn.Sequential(*layers)
+__all__ = ["DIAGNOSTICS", "EpisodeTracker", "Rollout", "clipped_surrogate", "collect_rollout", "gae", "mean_of", "ppo_epochs",
+           "to_cpu"]
 
 
 class EpisodeTracker:
@@ -139,7 +84,6 @@ def to_cpu(out):
 def check_reward_settings(reward_clip: float, reward_scale: float) -> None:
     """Refuse a reward transform that would train on nothing or on noise: the scale must be a positive finite
     number and the clip a non-negative one (0: no clip)."""
-    import math
 
     from distillhub.errors import DistillhubError
 
@@ -167,7 +111,7 @@ def collect_rollout(
     reward_scale: float = 1.0,
     device: str | torch.device = "cpu",
 ) -> tuple[Rollout, torch.Tensor]:
-    """Run ``n_steps`` in the auto-resetting batched ``env`` (a :class:`~distillhub.protocols.TrainEnv`) from
+    """Run ``n_steps`` in the auto-resetting batched ``env`` (a :class:`~distillhub.envs.protocols.TrainEnv`) from
     ``obs``; return the rollout (with GAE advantages) and the observation to continue from.
 
     ``sample(out, generator) -> (action, logp)`` turns the policy's output into actions
@@ -235,14 +179,43 @@ def gae(rewards, values, dones, bootstrap, next_value, *, gamma: float, gae_lamb
     return adv, adv + values
 
 
+DIAGNOSTICS = ("pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac")
+"""What every PPO update records, as CleanRL logs them: the clipped policy loss, the value loss, the policy's
+entropy, the approximate KL divergence ``mean((r - 1) - log r)`` and the fraction of ratios clipped."""
+
+
 def clipped_surrogate(logp, old_logp, advantages, entropy, *, clip: float, ent_coef: float):
-    """The clipped surrogate of any policy family from its log-probabilities and entropy."""
-    adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    """The clipped surrogate of any policy family from its log-probabilities and entropy, with the minibatch's
+    advantages normalised. Inputs ``[B]`` (one policy: a scalar loss) or ``[P, B]`` (``P`` policies trained side
+    by side: each row its own loss and statistics, ``[P]``); ``entropy`` is the minibatch mean, ``[]`` or ``[P]``."""
+    rows = advantages.dim() > 1
+    if rows:
+        adv = (advantages - advantages.mean(-1, keepdim=True)) / (advantages.std(-1, keepdim=True) + 1e-8)
+    else:
+        adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     log_ratio = logp - old_logp
     ratio = log_ratio.exp()
-    pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip)).mean()
+    surrogate = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip, 1 + clip))
+    pg = surrogate.mean(-1) if rows else surrogate.mean()
     with torch.no_grad():
-        approx_kl = ((ratio - 1) - log_ratio).mean()
-        clipfrac = ((ratio - 1).abs() > clip).float().mean()
+        kl, clipped = (ratio - 1) - log_ratio, ((ratio - 1).abs() > clip).float()
+        approx_kl, clipfrac = (kl.mean(-1), clipped.mean(-1)) if rows else (kl.mean(), clipped.mean())
     loss = pg - ent_coef * entropy
     return loss, {"pg_loss": pg.detach(), "entropy": entropy.detach(), "approx_kl": approx_kl, "clipfrac": clipfrac}
+
+
+def ppo_epochs(n: int, *, policy_epochs: int, minibatch: int, permutation: Callable[[], torch.Tensor],
+               update: Callable[[torch.Tensor], dict[str, torch.Tensor]]) -> dict[str, float]:
+    """PPO's update loop, the one PPMO, PPO and the fidelity studies' batched PPO share: ``policy_epochs``
+    passes over a rollout of ``n`` samples, each in minibatches of ``minibatch`` indices cut from a fresh
+    ``permutation()`` (``[n]``, or ``[P, n]`` for ``P`` policies: the minibatch is cut along the last axis).
+    ``update(indices)`` takes one gradient step and returns its :data:`DIAGNOSTICS` as scalar tensors; the
+    result is each one's mean over every minibatch, read from the device once at the end."""
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in DIAGNOSTICS}
+    for _ in range(policy_epochs):
+        perm = permutation()
+        for lo in range(0, n, minibatch):
+            stats = update(perm[..., lo : lo + minibatch])
+            for key in DIAGNOSTICS:
+                parts[key].append(stats[key].detach())
+    return {k: mean_of(v) for k, v in parts.items()}

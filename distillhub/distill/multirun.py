@@ -16,7 +16,7 @@ from typing import Any
 from distillhub.errors import DistillhubError
 from distillhub.executors.base import Job
 
-__all__ = ["check_folders", "ladder_jobs", "parse_levels", "parse_seeds", "run_one", "seed_jobs", "summarise"]
+__all__ = ["check_folders", "ladder_jobs", "parse_levels", "parse_seeds", "run_one", "seed_jobs", "summarise_runs"]
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -106,7 +106,7 @@ def check_folders(jobs: list[Job], *, resume: bool) -> None:
                               "or choose another --out")
 
 
-def summarise(summaries: list[dict[str, Any]]) -> dict[str, float]:
+def summarise_runs(summaries: list[dict[str, Any]]) -> dict[str, float]:
     """Mean and (sample) standard deviation over runs of their final results' means."""
     import statistics
 

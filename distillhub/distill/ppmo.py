@@ -6,7 +6,7 @@ minibatches re-trains the *same* init on the *current* dataset (differentiably, 
 ``torch.func.grad``) and backpropagates PPO's clipped loss into ``x``, ``y`` and ``inner_lr`` (and
 ``y_logstd`` for continuous control, the encoder for Atari encoder rollback), while the critic
 learns its value loss the ordinary way. One implementation serves every task family; what differs
-lives in :mod:`distillhub.distill.policies` (learners, action distributions, critics) and
+lives in :mod:`distillhub.policies` (learners, action distributions, critics) and
 :mod:`distillhub.envs.training` (auto-resetting environments whose state checkpoints exactly).
 """
 
@@ -22,20 +22,10 @@ import torch
 from distillhub.dataset import Dataset
 from distillhub.distill.common import (
     EpisodeTracker,
-    autocast,
     check_reward_settings,
     clipped_surrogate,
     collect_rollout,
-    mean_of,
-    resolve_precision,
-)
-from distillhub.distill.policies import (
-    CNNLearner,
-    DistilledData,
-    EncoderCritic,
-    init_encoder,
-    learner_family,
-    make_critic,
+    ppo_epochs,
 )
 from distillhub.distill.runlog import (
     PhaseClock,
@@ -43,18 +33,29 @@ from distillhub.distill.runlog import (
     drive,
     hardware,
     plot_curves,
+    run_settings,
     save_checkpoint,
     start,
     write_curves,
     write_run_summary,
 )
 from distillhub.distill.settings import PPMOSettings, field_defaults
-from distillhub.envs.tasks import Task
 from distillhub.envs.training import make_train_env
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import evaluate
+from distillhub.evaluate.cost import kshot_seconds
 from distillhub.learners.distributions import get_distribution
 from distillhub.limits import check_device
+from distillhub.policies import (
+    CNNLearner,
+    DistilledData,
+    EncoderCritic,
+    init_encoder,
+    make_critic,
+    policy_for,
+)
+from distillhub.precision import autocast, resolve_precision
+from distillhub.tasks import Task
 
 __all__ = ["FINAL_SEED", "SELECTION_SEED", "PPMORun", "task_of"]
 
@@ -129,7 +130,7 @@ class PPMORun:
         self.name = name or default_name(self.s, self.task)
         self.out = Path(out_dir)
         self.dist = get_distribution(self.s.distribution)
-        self.learner = learner_family(self.task, level)
+        self.learner = policy_for(self.task, level)
         probe = {str(sp) for sp in self.dist.sample(8, torch.Generator().manual_seed(0))}
         self._learner_spec = (self.task.impl.learner_description
                               or (probe.pop() if len(probe) == 1 else self.dist.description))
@@ -184,10 +185,8 @@ class PPMORun:
         self.best: dict[str, Any] | None = None
 
     def _card_settings(self) -> dict[str, Any]:
-        """The run's settings as its card records them: the fields its family ignores left out (an Atari
-        card names no ``dims`` or ``env``), ``family`` kept."""
-        skip = set(self.task.impl.settings_skip) - {"family"}
-        return {k: v for k, v in dataclasses.asdict(self.s).items() if k not in skip}
+        """The run's settings as its card records them (:func:`~distillhub.distill.runlog.run_settings`)."""
+        return run_settings(self)
 
     def _init_source(self, ref: str) -> Dataset:
         """The ``--init-from`` dataset (a run folder, a dataset folder or any name ``distillhub eval`` takes),
@@ -275,21 +274,15 @@ class PPMORun:
                 reward_scale=s.reward_scale, device=dev,
             )
         flat = roll.flat().to(dev)
+        step = self._joint_update if self.shared_critic else self._update
+
+        def update(mb: torch.Tensor) -> dict[str, torch.Tensor]:
+            _, st, v_loss = step(theta0, spec, flat, mb, amp, clock)
+            return {**st, "v_loss": v_loss}
+
         n = flat.logprobs.shape[0]
-        keys = ("pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac")
-        parts: dict[str, list[torch.Tensor]] = {k: [] for k in keys}  # read once at the end: no sync per update
-        for _ in range(s.policy_epochs):
-            perm = torch.randperm(n, generator=self.g).to(dev)
-            for lo in range(0, n, s.minibatch):
-                mb = perm[lo : lo + s.minibatch]
-                if self.shared_critic:
-                    _, st, v_loss = self._joint_update(theta0, spec, flat, mb, amp, clock)
-                else:
-                    _, st, v_loss = self._update(theta0, spec, flat, mb, amp, clock)
-                for key in ("pg_loss", "entropy", "approx_kl", "clipfrac"):
-                    parts[key].append(st[key])
-                parts["v_loss"].append(v_loss.detach())
-        row = {k: mean_of(parts[k]) for k in keys}
+        row: dict[str, Any] = ppo_epochs(n, policy_epochs=s.policy_epochs, minibatch=s.minibatch, update=update,
+                                         permutation=lambda: torch.randperm(n, generator=self.g).to(dev))
         row["inner_lr"] = float(data.inner_lr.detach())
         if data.y_logstd is not None:
             row["log_std"] = float((2.0 * data.inner_lr * data.y_logstd / data.y_logstd.numel()).mean().detach())
@@ -429,24 +422,3 @@ class PPMORun:
             "name": self.name, "encoder_level": self.s.encoder_level, "selected_meta_epoch": best["epoch"],
             "kshot_seconds_per_learner": kshot_seconds(ds, self.s.distribution, device=self.device)})
         return ds
-
-
-def kshot_seconds(ds: Dataset, distribution: str, n: int = 16, repeats: int = 3, *,
-                  device: str | torch.device = "cpu") -> float:
-    """Seconds to initialise and train one learner one step on ``ds`` when ``n`` are trained together
-    (best of ``repeats``), on ``device`` (the learners are drawn on the CPU and moved, as the evaluator
-    does; a CUDA timing waits for the device to finish)."""
-    import time
-
-    dist = get_distribution(distribution)
-    dev = torch.device(device)
-    best = math.inf
-    for r in range(repeats):
-        g = torch.Generator().manual_seed(r)
-        t0 = time.perf_counter()
-        specs = dist.sample(n, g)
-        ds.train(ds.task.impl.learner_batch(ds, specs, g, dev))
-        if dev.type == "cuda":
-            torch.cuda.synchronize(dev)
-        best = min(best, time.perf_counter() - t0)
-    return round(best / n, 5)

@@ -16,14 +16,11 @@ import torch
 
 from distillhub.distill.common import (
     EpisodeTracker,
-    autocast,
     check_reward_settings,
     clipped_surrogate,
     collect_rollout,
-    mean_of,
-    resolve_precision,
+    ppo_epochs,
 )
-from distillhub.distill.policies import learner_family, make_critic
 from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, resumed_precision, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
 from distillhub.distill.settings import PPOSettings, field_defaults
@@ -32,6 +29,8 @@ from distillhub.evaluate.core import cell_seeds, score_policies
 from distillhub.evaluate.stats import summarize
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_device
+from distillhub.policies import make_critic, policy_for
+from distillhub.precision import autocast, resolve_precision
 
 __all__ = ["PPORun"]
 
@@ -49,7 +48,7 @@ class PPORun:
         self.spec = LearnerSpec.parse(settings.learner)
         autocast(self.s.precision, self.device)  # an unknown precision fails here, before any environment starts
         s, task, dev = self.s, self.task, self.device
-        self.family = learner_family(task, 0)
+        self.family = policy_for(task, 0)
         self.g = torch.Generator().manual_seed(s.seed)  # drawn on the CPU on every device, then moved
         self.params = [torch.nn.Parameter(p.clone().to(dev)) for p in self.family.init(self.spec, self.g)]
         self.critic = make_critic(task, self.g).to(dev)
@@ -99,27 +98,24 @@ class PPORun:
                                              sample=self.family.policy.sample, reward_clip=s.reward_clip,
                                              reward_scale=s.reward_scale, device=dev)
         flat = roll.flat().to(dev)
-        n = flat.logprobs.shape[0]
-        keys = ("pg_loss", "v_loss", "entropy", "approx_kl")
-        parts: dict[str, list[torch.Tensor]] = {k: [] for k in keys}  # read once at the end: no sync per update
-        for _ in range(s.policy_epochs):
-            perm = torch.randperm(n, generator=self.g).to(dev)
-            for lo in range(0, n, s.minibatch):
-                mb = perm[lo : lo + s.minibatch]
-                with amp:
-                    logp, entropy = self.family.policy.log_prob_entropy(self.policy(flat.obs[mb]), flat.actions[mb])
-                    value = self.critic(flat.obs[mb]).squeeze(-1).float()
-                loss, st = clipped_surrogate(logp.float(), flat.logprobs[mb], flat.advantages[mb], entropy.float(),
-                                             clip=s.clip, ent_coef=s.ent_coef)
-                v_loss = 0.5 * (value - flat.returns[mb]).pow(2).mean()
-                self.opt.zero_grad(set_to_none=True)
-                (loss + s.vf_coef * v_loss).backward()
-                torch.nn.utils.clip_grad_norm_([*self.params, *self.critic.parameters()], s.max_grad_norm)
-                self.opt.step()
-                for key in ("pg_loss", "entropy", "approx_kl"):
-                    parts[key].append(st[key])
-                parts["v_loss"].append(v_loss.detach())
-        row = {k: mean_of(parts[k]) for k in keys}
+        params = [*self.params, *self.critic.parameters()]
+
+        def update(mb: torch.Tensor) -> dict[str, torch.Tensor]:
+            with amp:
+                logp, entropy = self.family.policy.log_prob_entropy(self.policy(flat.obs[mb]), flat.actions[mb])
+                value = self.critic(flat.obs[mb]).squeeze(-1).float()
+            loss, st = clipped_surrogate(logp.float(), flat.logprobs[mb], flat.advantages[mb], entropy.float(),
+                                         clip=s.clip, ent_coef=s.ent_coef)
+            v_loss = 0.5 * (value - flat.returns[mb]).pow(2).mean()
+            self.opt.zero_grad(set_to_none=True)
+            (loss + s.vf_coef * v_loss).backward()
+            torch.nn.utils.clip_grad_norm_(params, s.max_grad_norm)
+            self.opt.step()
+            return {**st, "v_loss": v_loss}
+
+        row: dict[str, Any] = ppo_epochs(flat.logprobs.shape[0], policy_epochs=s.policy_epochs, minibatch=s.minibatch,
+                                         permutation=lambda: torch.randperm(flat.logprobs.shape[0], generator=self.g).to(dev),
+                                         update=update)
         row["train_return"] = self.tracker.mean
         return row
 

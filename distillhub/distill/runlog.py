@@ -18,7 +18,7 @@ import torch
 from distillhub.errors import DistillhubError
 
 if TYPE_CHECKING:
-    from distillhub.protocols import Run
+    from distillhub.distill.protocols import Run
 
 __all__ = [
     "PhaseClock",
@@ -132,7 +132,7 @@ def plot_curves(path: Path, rows: list[dict[str, Any]], *, x: str, title: str) -
 def hardware(device: str | torch.device | None = None) -> str:
     """This machine for provenance: CPU (its model, vector unit and whether it computes bfloat16 natively,
     which decides Atari's ``--precision auto``), torch and its threads, and the GPU where ``device`` is one."""
-    from distillhub.distill.common import fast_bfloat16
+    from distillhub.precision import fast_bfloat16
 
     cpu = [_cpu_model(), torch.backends.cpu.get_cpu_capability(),
            "native bfloat16" if fast_bfloat16("cpu") else "no native bfloat16"]
@@ -155,7 +155,7 @@ def _cpu_model() -> str:
 
 
 def code_version() -> str:
-    from distillhub import __version__
+    from distillhub.constants import version
 
     try:
         rev = subprocess.run(
@@ -164,7 +164,7 @@ def code_version() -> str:
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         rev = ""
-    return f"{__version__}" + (f" (git {rev})" if rev else "")
+    return version() + (f" (git {rev})" if rev else "")
 
 
 @contextmanager
@@ -188,7 +188,7 @@ def drive(run: Run, *, total: int, desc: str, counter: str, step: Callable[[], d
           evaluate: Callable[[], float], postfix: Callable[[dict[str, Any]], dict[str, Any]], progress: bool) -> None:
     """The training loop PPMO and PPO share: budgets, periodic evaluation, progress, checkpoints.
 
-    ``run`` is a :class:`distillhub.protocols.Run` (settings ``s`` with the budgets, ``epoch``,
+    ``run`` is a :class:`distillhub.distill.protocols.Run` (settings ``s`` with the budgets, ``epoch``,
     ``elapsed``, ``history``, ``checkpoint()``, ``checkpoint_path``); ``step()`` does one (meta-)epoch
     and returns its curve row; ``evaluate()`` returns the periodic score; ``postfix(row)`` the progress
     bar's fields. Ctrl-C or SIGTERM writes a checkpoint and raises a :class:`DistillhubError` saying how
@@ -238,12 +238,45 @@ def start(run: Run, *, resume: bool) -> None:
         raise DistillhubError(f"{run.checkpoint_path} exists: pass --resume to continue that run, or choose another --out")
     torch.set_num_threads(run.s.threads)
     run.out.mkdir(parents=True, exist_ok=True)
+    record_session(run, resume=resume)
+
+
+SESSIONS_FILE = "sessions.json"
+"""A run folder's record of every start and resume: the code version, the host and the (meta-)epoch it went on from."""
+
+
+def record_session(run: Run, *, resume: bool) -> None:
+    """Append this start (or resume) to ``OUT/sessions.json``, so a run that spans machines and code versions
+    says which code trained which part of it (``run.json`` lists them)."""
+    import datetime
+    import json
+
+    path = run.out / SESSIONS_FILE
+    try:
+        sessions = json.loads(path.read_text()) if path.is_file() else []
+    except (OSError, ValueError):
+        sessions = []  # a damaged record is started afresh: the training state itself is in the checkpoint
+    if not isinstance(sessions, list):
+        sessions = []
+    sessions.append({"event": "resume" if resume else "start", "epoch": run.epoch, "code_version": code_version(),
+                     "hardware": hardware(), "at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")})
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(sessions, indent=1) + "\n")
+    tmp.replace(path)
+
+
+def run_settings(run: Run) -> dict[str, Any]:
+    """The run's settings as ``run.json`` and a card record them: the fields its task family ignores left out
+    (an Atari run names no ``dims`` or ``env``, a MuJoCo run no ``game``), ``family`` kept."""
+    import dataclasses
+
+    skip = set(run.task.impl.settings_skip) - {"family"}
+    return {k: v for k, v in dataclasses.asdict(run.s).items() if k not in skip}
 
 
 def write_run_summary(run: Run, *, algorithm: str, result: dict[str, Any], datapoints: int,
                       extra: dict[str, Any] | None = None, device: str | torch.device | None = None) -> Path:
     """``OUT/run.json``: what Tables 2-4 read from a run (settings, cost, final result, hardware)."""
-    import dataclasses
     import json
 
     evals = [(r[k], r["eval_score"]) for r in run.history for k in ("meta_epoch", "epoch") if k in r and "eval_score" in r]
@@ -253,9 +286,20 @@ def write_run_summary(run: Run, *, algorithm: str, result: dict[str, Any], datap
         "datapoints": datapoints, "result": {k: result[k] for k in result if k in (
             "distribution", "n_learners", "n_episodes", "seed", "mean", "std", "iqm", "ci_low", "ci_high")},
         "periodic_evaluations": [[int(e), float(v)] for e, v in evals],
-        "hardware": hardware(device), "code_version": code_version(), "settings": dataclasses.asdict(run.s),
+        "hardware": hardware(device), "code_version": code_version(),
+        "sessions": _sessions(run), "settings": run_settings(run),
         **(extra or {}),
     }
     path = run.out / "run.json"
     path.write_text(json.dumps(summary, indent=2) + "\n")
     return path
+
+
+def _sessions(run: Run) -> list[dict[str, Any]]:
+    import json
+
+    try:
+        sessions = json.loads((run.out / SESSIONS_FILE).read_text())
+    except (OSError, ValueError):
+        return []
+    return sessions if isinstance(sessions, list) else []

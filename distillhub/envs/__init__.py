@@ -1,16 +1,15 @@
-"""Tasks: the environments a dataset is distilled for, and their batched implementations.
+"""The environments: batched implementations of every task's dynamics, for the evaluator and the trainers.
 
-Importing this package imports neither torch nor an emulator; the environment classes load on first use.
+Importing this package imports neither torch nor an emulator (each module imports what it uses); it
+registers N-D cart-pole with gymnasium as ``distillhub/NDCartPole-v0`` by name, without importing it.
 """
 
 from __future__ import annotations
 
-from typing import Any
+__all__ = ["ENV_ID", "register_envs"]
 
-from distillhub.envs.tasks import Task, cartpole_task, task_from_dict
-from distillhub.families.cartpole import ENV_ID
-
-__all__ = ["ENV_ID", "BatchedNDCartPole", "NDCartPoleEnv", "Task", "cartpole_task", "register_envs", "task_from_dict"]
+ENV_ID = "distillhub/NDCartPole-v0"
+"""gymnasium id of N-D cart-pole (its ``dims`` keyword picks N)."""
 
 
 def register_envs() -> None:
@@ -19,14 +18,6 @@ def register_envs() -> None:
 
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="distillhub.envs.cartpole:NDCartPoleEnv", kwargs={"dims": 1})
-
-
-def __getattr__(name: str) -> Any:
-    if name in ("BatchedNDCartPole", "NDCartPoleEnv"):
-        from distillhub.envs import cartpole
-
-        return getattr(cartpole, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 register_envs()

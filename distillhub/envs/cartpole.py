@@ -21,8 +21,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from distillhub.envs import ENV_ID
 from distillhub.envs.vector import EpisodeBatch
-from distillhub.families.cartpole import ENV_ID
 
 __all__ = ["ENV_ID", "BatchedNDCartPole", "CartPolePhysics", "NDCartPoleEnv"]
 

@@ -26,20 +26,20 @@ and which ``mj_step`` never reads, so it is skipped here.
 
 from __future__ import annotations
 
-import os
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from distillhub.constants import MUJOCO_BACKEND, env
 from distillhub.errors import DistillhubError
 
 __all__ = ["BACKENDS", "BACKEND_VAR", "RULES", "MjBatch", "MjRules", "MjVectorEnv", "MuJoCoBatch", "choose_backend",
            "supports"]
 
 BACKENDS = ("auto", "mjbatch", "gymnasium")
-BACKEND_VAR = "DISTILLHUB_MUJOCO_BACKEND"
+BACKEND_VAR = MUJOCO_BACKEND
 
 
 def _stack(datas: Sequence[Any], field: str) -> np.ndarray:
@@ -244,7 +244,7 @@ def choose_backend(env_id: str, backend: str | None = None) -> str:
     """``"mjbatch"`` or ``"gymnasium"`` for ``env_id``. ``backend`` (default: the environment variable
     ``DISTILLHUB_MUJOCO_BACKEND``, else ``"auto"``): ``"auto"`` takes :class:`MjBatch` where it reproduces the
     environment, ``"gymnasium"`` always gymnasium (to compare or time the two), ``"mjbatch"`` insists."""
-    chosen = backend if backend is not None else os.environ.get(BACKEND_VAR) or "auto"
+    chosen = backend if backend is not None else env(BACKEND_VAR) or "auto"
     if chosen not in BACKENDS:
         raise DistillhubError(f"MuJoCo backend must be one of {', '.join(BACKENDS)}, got `{chosen}` "
                               f"({'the argument' if backend is not None else BACKEND_VAR})")

@@ -3,7 +3,7 @@
 The evaluator's batches play one episode per slot; training wants the opposite: every slot
 keeps playing, a finished episode is replaced by a fresh one at once, and the whole state
 (physics, step counters, normaliser) goes into a checkpoint so that ``--resume`` continues bit
-for bit. All training environments share one interface (:class:`distillhub.protocols.TrainEnv`)::
+for bit. All training environments share one interface (:class:`distillhub.envs.protocols.TrainEnv`)::
 
     obs = env.reset(generator)
     next_obs, reward, terminated, truncated = env.step(actions)   # next_obs: the step's own result
@@ -25,7 +25,7 @@ from distillhub.envs.mujoco import RunningNorm
 from distillhub.errors import DistillhubError
 
 if TYPE_CHECKING:
-    from distillhub.protocols import TrainEnv
+    from distillhub.envs.protocols import TrainEnv
 
 __all__ = ["AtariTrainEnv", "CartPoleTrainEnv", "MuJoCoTrainEnv", "make_train_env"]
 
@@ -303,5 +303,5 @@ class AtariTrainEnv:
 
 
 def make_train_env(task, n_envs: int) -> TrainEnv:
-    """The training environment of ``task`` (a :class:`distillhub.envs.tasks.Task`), from its family."""
+    """The training environment of ``task`` (a :class:`distillhub.tasks.Task`), from its family."""
     return task.impl.train_env(task, n_envs)

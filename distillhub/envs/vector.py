@@ -1,6 +1,6 @@
 """The evaluator's batches of episodes: one episode per slot, none restarted until the next ``reset``.
 
-:class:`EpisodeBatch` is what every batch shares (the :class:`distillhub.protocols.BatchedEnv` contract:
+:class:`EpisodeBatch` is what every batch shares (the :class:`distillhub.envs.protocols.BatchedEnv` contract:
 shape, device, ``done`` and step counters, and the defaults of an env that cannot permute its episodes
 and has no emulator parts). Its kinds: ``BatchedNDCartPole``, pure torch physics that can permute its
 episodes; ``BatchedAtari``, emulators in parts that step on their own; and :class:`VectorEpisodes`, one
@@ -20,18 +20,20 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-if TYPE_CHECKING:
-    from distillhub.protocols import EnvPart, StepResult
+from distillhub.errors import DistillhubError
 
-__all__ = ["EpisodeBatch", "VectorEpisodes"]
+if TYPE_CHECKING:
+    from distillhub.envs.protocols import EnvPart, StepResult
+
+__all__ = ["EpisodeBatch", "VectorEpisodes", "uniform_box_sampler"]
 
 
 class EpisodeBatch(ABC):
-    """``batch_shape`` episodes, one per slot, advanced together (see :class:`distillhub.protocols.BatchedEnv`).
+    """``batch_shape`` episodes, one per slot, advanced together (see :class:`distillhub.envs.protocols.BatchedEnv`).
 
     Subclasses implement :meth:`reset`, :meth:`step` and :meth:`observation`; one that can permute its
     episodes sets ``supports_reorder = True`` and implements :meth:`reorder`, one whose emulators step in
-    groups on their own sets ``parts`` (and is a :class:`distillhub.protocols.PipelinedEnv`), one that holds
+    groups on their own sets ``parts`` (and is a :class:`distillhub.envs.protocols.PipelinedEnv`), one that holds
     emulators releases them in :meth:`close`.
     """
 
@@ -119,3 +121,19 @@ class VectorEpisodes(EpisodeBatch):
 
     def close(self) -> None:
         self.env.close()
+
+
+def uniform_box_sampler(env_id: str, device):
+    """Actions uniform in a gymnasium ``Box`` action space's bounds (the random agent of continuous control)."""
+    import warnings
+
+    import gymnasium as gym
+    import torch
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        space = gym.make(env_id).action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise DistillhubError(f"`{env_id}` has a {type(space).__name__} action space; continuous control needs a Box")
+    low, high = (torch.as_tensor(b, dtype=torch.float32, device=device) for b in (space.low, space.high))
+    return lambda z, g: low + (high - low) * torch.rand(z.shape, generator=g, device=z.device)

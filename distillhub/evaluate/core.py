@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -11,7 +13,6 @@ import numpy as np
 import torch
 
 from distillhub.dataset import Dataset
-from distillhub.envs.tasks import Task, task_for_env
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.guards import (
     cell_size,
@@ -19,17 +20,19 @@ from distillhub.evaluate.guards import (
     check_cell,
     check_cell_args,
     finite_learners,
-    finite_policy,
     nonfinite_note,
     preflight_random,
 )
 from distillhub.evaluate.obsnorm import OBS_NORMS, ObsNorm, check_obs_norm
-from distillhub.evaluate.rollout import run_episodes
+from distillhub.evaluate.play import play_dtype, play_task, scoring_task
+from distillhub.evaluate.rollout import score_policies
 from distillhub.evaluate.stats import summarize
 from distillhub.executors.base import Executor, Job
 from distillhub.learners.distributions import Distribution, get_distribution
 from distillhub.learners.stack import LearnerBatch
 from distillhub.limits import check_count
+from distillhub.precision import PRECISIONS
+from distillhub.tasks import Task
 
 __all__ = [
     "OBS_NORMS",
@@ -40,18 +43,31 @@ __all__ = [
     "ChunkResult",
     "cell_seeds",
     "chunk_seeds",
+    "chunk_threads",
     "evaluate",
     "evaluate_random",
     "plan_cell",
     "play_dtype",
     "play_task",
+    "run_cells",
     "run_chunk",
     "score_policies",
     "scoring_task",
 ]
 
 RANDOM_AGENT = "random-agent"
-CHUNK_THREADS = 1
+_CHUNK_THREADS: ContextVar[int] = ContextVar("chunk_threads", default=1)
+
+
+@contextlib.contextmanager
+def chunk_threads(n: int) -> Iterator[None]:
+    """Inside this context each chunk runs torch on ``n`` threads (0: the process's own count); outside it,
+    on one (a cell's chunks run side by side, one per core: see the executors)."""
+    token = _CHUNK_THREADS.set(n)
+    try:
+        yield
+    finally:
+        _CHUNK_THREADS.reset(token)
 """torch threads a chunk runs on (0: the process's setting). One: the learners' tensors are small, and on
 a shared machine OpenMP threads spinning at barriers make two threads slower than one (measured by
 ``benchmarks/bench_eval.py --load N``); a value of 0 is there for that benchmark."""
@@ -98,66 +114,6 @@ def _device(device: str | torch.device | None) -> torch.device:
 
     dev = check_device(device)  # one line for `bogus`, `meta`, or cuda where there is none
     return dev
-
-
-def scoring_task(dataset: Dataset, env: str | Task | None = None) -> Task:
-    """The task to score ``dataset``'s learners in: its own, or ``env`` (a gymnasium id such as
-    ``Hopper-v4`` or a short task name) if that is the same environment. Learners trained on a dataset
-    only mean something in the environment it was distilled on, so another version of the same MuJoCo
-    environment (``-v4`` vs ``-v5``: other dynamics, rewards and sometimes observation sizes) or
-    another task is refused with one line saying why."""
-    own = dataset.task
-    if env is None:
-        return own
-    other = env if isinstance(env, Task) else task_for_env(env)
-    if other.env_id == own.env_id and other.label == own.label:  # N-D cart-pole's label says its dims
-        return own  # the dataset's card decides the rest (e.g. the Atari pipeline)
-    where = f"dataset `{dataset.name}` was distilled on {own.label}"
-    version = own.impl.other_version(own, other)
-    if version:
-        raise DistillhubError(
-            f"{where}; {version}, so the dataset's learners cannot be scored there: "
-            f"drop --env or distil a dataset on {other.label}"
-        )
-    raise DistillhubError(
-        f"{where} ({_sizes(own)}); {other.label} is a different task ({_sizes(other)}), so the dataset's learners "
-        f"cannot be scored there: drop --env or evaluate a dataset made for {other.label}"
-    )
-
-
-def _sizes(task: Task) -> str:
-    obs = f"{task.obs_dim} observed values" if len(task.obs_shape) == 1 else f"observations {list(task.obs_shape)}"
-    return f"{obs}, {task.n_actions} actions"
-
-
-def score_policies(
-    policy: Callable[[torch.Tensor], torch.Tensor],
-    task: Task,
-    n_policies: int,
-    n_episodes: int,
-    *,
-    generator: torch.Generator,
-    device: torch.device | str = "cpu",
-    on_step: Callable[[int, int], None] | None = None,
-    max_steps: int | None = None,
-    sample=None,
-    norm=None,
-) -> torch.Tensor:
-    """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each.
-
-    ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits (or, with
-    ``sample``, whatever ``sample`` turns into actions). A policy that outputs NaN or Inf at any step
-    cannot act: its mean is NaN (see :func:`distillhub.evaluate.guards.finite_policy`).
-    """
-    env = task.batched_env((n_policies, n_episodes), device=device, max_steps=max_steps,
-                           **({"norm": norm} if norm is not None else {}))
-    policy, bad = finite_policy(policy, n_policies, device)
-    try:
-        returns = run_episodes(policy, env, generator, on_step=on_step, **({"sample": sample} if sample else {}))
-    finally:
-        env.close()
-    means = returns.mean(dim=1)
-    return torch.where(bad.to(means.device), torch.full_like(means, float("nan")), means)
 
 
 def evaluate(
@@ -300,6 +256,23 @@ def plan_cell(dataset: Dataset, distribution: str | Distribution = "lambda", *, 
                     else "float32", max_steps, size["chunk"], g_init.get_state(), obs_norm, warmup_steps)
 
 
+def run_cells(cells: Sequence[CellPlan | Job], executor: str | Executor | None = None, *, progress: bool = False,
+              desc: str = "evaluating") -> list[CellResult]:
+    """Every cell's result, in order: a :class:`~distillhub.evaluate.core.CellPlan`'s chunks, or a job that
+    returns a whole :class:`~distillhub.evaluate.core.CellResult` (the random agent), all handed to the
+    executor as one list, so that Ray runs chunks of different cells at once."""
+    from distillhub.executors import get_executor
+
+    jobs: list[Job] = []
+    spans = []
+    for cell in cells:
+        part = cell.jobs() if isinstance(cell, CellPlan) else [cell]
+        spans.append((len(jobs), len(jobs) + len(part)))
+        jobs += part
+    out = get_executor(executor).run(jobs, desc=desc, unit="chunk", progress=progress)
+    return [cell.finish(out[a:b]) if isinstance(cell, CellPlan) else out[a] for cell, (a, b) in zip(cells, spans, strict=True)]
+
+
 class ChunkResult(NamedTuple):
     """What :func:`run_chunk` returns for one chunk of a cell."""
 
@@ -331,7 +304,7 @@ def run_chunk(plan: CellPlan, index: int, *, on_step: Callable[[int, int], None]
         g_init.manual_seed(init_seed)
     g_ep = torch.Generator(device=plan.device).manual_seed(episode_seed)
     threads = torch.get_num_threads()
-    torch.set_num_threads(CHUNK_THREADS or threads)
+    torch.set_num_threads(_CHUNK_THREADS.get() or threads)
     start = time.perf_counter()
     try:
         play = _gaussian_chunk if plan.task.action_space == "continuous" else _discrete_chunk
@@ -353,44 +326,6 @@ def _discrete_chunk(plan: CellPlan, specs: list, g_init: torch.Generator, g_ep: 
                            on_step=on_step, max_steps=plan.max_steps)
     s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
     return trained.unsort(s).cpu(), int((~ok).sum()), ""
-
-
-def play_task(dataset: Dataset, pipeline: str | None = None) -> Task:
-    """The task ``dataset``'s learners play: its own, or for an Atari dataset the same game through
-    ``pipeline`` (``ale-vector`` or ``gymnasium``; ``None`` or ``dataset``: the card's). The two
-    pipelines give the same frames except right after a reset (gymnasium zero-pads the frame stack,
-    ale-vector repeats the first frame), and ale-vector steps its emulators in C++ threads, so it plays
-    a gymnasium-made dataset faster."""
-    own = dataset.task
-    if pipeline in (None, "dataset"):
-        return own
-    from distillhub.families import families
-
-    known = sorted({p for fam in families() for p in fam.pipelines})
-    if pipeline not in known:
-        raise DistillhubError(f"--pipeline must be dataset, {' or '.join(known)}; got `{pipeline}`")
-    if pipeline not in own.impl.pipelines:
-        raise DistillhubError(f"--pipeline {pipeline} is for Atari datasets; `{dataset.name}` is a {own.family} "
-                              "dataset: drop --pipeline")
-    if own.env_kwargs.get("pipeline", own.impl.pipelines[0]) == pipeline:
-        return own
-    return own.impl.with_pipeline(own, pipeline)
-
-
-def play_dtype(precision: str, dataset: Dataset) -> torch.dtype:
-    """The dtype ``dataset``'s learners play in for ``--precision``: float32, or bfloat16 on Atari."""
-    if precision not in PRECISIONS:
-        raise DistillhubError(f"--precision must be one of {', '.join(PRECISIONS)}, got `{precision}`")
-    if precision not in dataset.task.impl.precisions:
-        raise DistillhubError(
-            f"--precision {precision} is for Atari datasets (the Nature CNN, whose inference it speeds up); "
-            f"`{dataset.name}` is a {dataset.task.family} dataset, whose small MLP learners play in float32: "
-            "drop --precision"
-        )
-    return PRECISIONS[precision]
-
-
-PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
 def _gaussian_chunk(plan: CellPlan, specs: list, g_init: torch.Generator, g_ep: torch.Generator,

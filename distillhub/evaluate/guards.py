@@ -9,18 +9,17 @@ the cell's statistics, and the cell's note counts it.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from distillhub.envs.tasks import Task
 from distillhub.limits import check_count, check_memory, check_seed
+from distillhub.tasks import Task
 
 if TYPE_CHECKING:
-    from distillhub.protocols import Learners
+    from distillhub.learners.protocols import Learners
 
 __all__ = ["BOOKKEEPING_BYTES", "cell_bytes", "cell_size", "cell_what", "check_cell", "check_cell_args",
            "finite_learners", "finite_policy", "nonfinite_note", "preflight", "preflight_random"]
@@ -28,12 +27,6 @@ __all__ = ["BOOKKEEPING_BYTES", "cell_bytes", "cell_size", "cell_what", "check_c
 BOOKKEEPING_BYTES = 600
 """Python-side memory per learner of a cell: its spec object, its spec string in the result, its score."""
 
-# measured resident memory of one episode slot (emulator or simulator, frames, buffers), in bytes:
-# ale-py's AtariVectorEnv about 2.05 MB (gymnasium's wrappers 0.87 MB); MuJoCo Hopper-v4 0.55 MB,
-# Humanoid-v4 1.1 MB (gymnasium's SyncVectorEnv)
-_ATARI_SLOT = 2_200_000
-_MUJOCO_SLOT, _MUJOCO_PER_OBS = 500_000, 1_600
-_CNN_ACTIVATIONS = 32 * 20 * 20 + 64 * 9 * 9 + 64 * 7 * 7 + 512  # alpha_a's hidden units per frame
 
 
 def check_cell_args(n_learners, n_episodes, seed, max_steps=None, *, learners: str = "n_learners",
@@ -41,19 +34,6 @@ def check_cell_args(n_learners, n_episodes, seed, max_steps=None, *, learners: s
     """The counts and seed of a cell as ints, or a one-line error naming the bad one."""
     return (check_count(n_learners, learners), check_count(n_episodes, episodes), check_seed(seed),
             None if max_steps is None else check_count(max_steps, "max_steps"))
-
-
-def _mlp_params(L: int, h: int, d: int, a: int) -> int:
-    """Parameters of ``mlp(L, h)`` from ``d`` inputs to ``a`` outputs, by arithmetic (``L`` may be 10^9)."""
-    if L == 0:
-        return d * a + a
-    return d * h + h + (L - 1) * (h * h + h) + h * a + a
-
-
-def _cnn_params(level: int, a: int) -> int:
-    from distillhub.learners.cnn import _shapes
-
-    return sum(math.prod(shape) + shape[0] for _, shape in _shapes(a)[level:])
 
 
 def cell_bytes(task: Task, *, n_learners: int, n_episodes: int, k: int, specs: Sequence | None = None,

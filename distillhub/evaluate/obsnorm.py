@@ -72,7 +72,7 @@ class LearnerPlay:
 
     def warmup(self, steps: int) -> RunningNorm:
         """One episode per learner, capped at ``steps``, through a running normaliser; then frozen."""
-        from distillhub.evaluate.core import score_policies
+        from distillhub.evaluate.rollout import score_policies
 
         norm = RunningNorm(self.task.obs_dim)
         score_policies(self.policy, self.task, self.n_policies, 1, generator=self.generator, device=self.device,

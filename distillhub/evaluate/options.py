@@ -19,8 +19,8 @@ if TYPE_CHECKING:
     import torch
 
     from distillhub.dataset import Dataset
-    from distillhub.envs.tasks import Task
     from distillhub.evaluate.obsnorm import ObsNorm
+    from distillhub.tasks import Task
 
 __all__ = ["EvalOptions"]
 
@@ -91,8 +91,8 @@ class EvalOptions:
     def check(self, dataset: Dataset) -> None:
         """Refuse, before any cell runs, an option ``dataset`` cannot take: an ``env`` that is not its own, a
         ``precision`` or ``pipeline`` for a dataset that is not Atari, an ``obs_norm`` it cannot use."""
-        from distillhub.evaluate.core import play_dtype, play_task, scoring_task
         from distillhub.evaluate.obsnorm import check_obs_norm
+        from distillhub.evaluate.play import play_dtype, play_task, scoring_task
 
         scoring_task(dataset, self.env)
         play_dtype(self.precision, dataset)

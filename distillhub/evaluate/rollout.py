@@ -8,20 +8,14 @@ from typing import TYPE_CHECKING, cast
 
 import torch
 
+from distillhub.evaluate.guards import finite_policy
+from distillhub.learners.sampling import gumbel_argmax, sample_actions
+
 if TYPE_CHECKING:
-    from distillhub.protocols import BatchedEnv, PipelinedEnv
+    from distillhub.envs.protocols import BatchedEnv, PipelinedEnv
+    from distillhub.tasks import Task
 
-__all__ = ["run_episodes", "sample_actions"]
-
-
-def sample_actions(logits: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """Sample from softmax(logits) along the last axis (Gumbel-max, one uniform per logit)."""
-    return gumbel_argmax(logits, torch.rand(logits.shape, generator=generator, device=logits.device, dtype=logits.dtype))
-
-
-def gumbel_argmax(logits: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-    """The action Gumbel-max picks from ``logits`` with the uniforms ``u`` (same shape)."""
-    return torch.argmax(logits - torch.log(-torch.log(u)), dim=-1)
+__all__ = ["run_episodes", "sample_actions", "score_policies"]  # sample_actions: re-exported from distillhub.learners.sampling
 
 
 def run_episodes(
@@ -42,7 +36,7 @@ def run_episodes(
     come first (a learner's score is the mean over its episodes, so order is irrelevant) and the
     forward pass only sees the running columns. ``on_step(t, running)`` reports progress.
 
-    An env with two or more emulator ``parts`` that step on their own (a :class:`~distillhub.protocols.PipelinedEnv`,
+    An env with two or more emulator ``parts`` that step on their own (a :class:`~distillhub.envs.protocols.PipelinedEnv`,
     ``BatchedAtari``) is pipelined: one part's
     actions are computed while the other parts' emulators run (see ``_run_pipelined``). That needs
     the default ``sample`` and, where the parts are blocks of policies, ``policy_rows(obs, rows)``:
@@ -147,3 +141,33 @@ def _run_pipelined(policy, policy_rows, env: PipelinedEnv, generator: torch.Gene
             with contextlib.suppress(Exception):  # the policy's error is the one to report
                 env.recv(part)
     return returns
+
+
+def score_policies(
+    policy: Callable[[torch.Tensor], torch.Tensor],
+    task: Task,
+    n_policies: int,
+    n_episodes: int,
+    *,
+    generator: torch.Generator,
+    device: torch.device | str = "cpu",
+    on_step: Callable[[int, int], None] | None = None,
+    max_steps: int | None = None,
+    sample=None,
+    norm=None,
+) -> torch.Tensor:
+    """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each.
+
+    ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits (or, with
+    ``sample``, whatever ``sample`` turns into actions). A policy that outputs NaN or Inf at any step
+    cannot act: its mean is NaN (see :func:`distillhub.evaluate.guards.finite_policy`).
+    """
+    env = task.batched_env((n_policies, n_episodes), device=device, max_steps=max_steps,
+                           **({"norm": norm} if norm is not None else {}))
+    policy, bad = finite_policy(policy, n_policies, device)
+    try:
+        returns = run_episodes(policy, env, generator, on_step=on_step, **({"sample": sample} if sample else {}))
+    finally:
+        env.close()
+    means = returns.mean(dim=1)
+    return torch.where(bad.to(means.device), torch.full_like(means, float("nan")), means)

@@ -6,9 +6,9 @@ lists and hand them to an executor; results are the same on either for the same 
 
 from __future__ import annotations
 
-import os
 from typing import TYPE_CHECKING
 
+from distillhub.constants import RAY_ADDRESS, env
 from distillhub.errors import DistillhubError
 from distillhub.executors.base import Executor, Job, check_jobs
 from distillhub.executors.local import LocalExecutor
@@ -40,7 +40,7 @@ def get_executor(executor: str | Executor | None = None, *, address: str | None 
     if name == "ray":
         from distillhub.executors.rayexec import RayExecutor
 
-        return RayExecutor(address or os.environ.get("RAY_ADDRESS"), num_cpus=workers)
+        return RayExecutor(address or env(RAY_ADDRESS), num_cpus=workers)
     raise DistillhubError(f"--executor must be one of {', '.join(EXECUTORS)}, got `{name}`")
 
 

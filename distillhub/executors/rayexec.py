@@ -9,12 +9,12 @@ that raises an error is not retried: the error is the job's, and it ends the run
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from tqdm.auto import tqdm
 
+from distillhub.constants import RAY_ADDRESS, env
 from distillhub.errors import DistillhubError
 from distillhub.executors.base import Job, check_jobs
 
@@ -45,7 +45,7 @@ class RayExecutor:
         self.ray = ray
         self.max_retries = max_retries
         self._owned = False
-        address = address or os.environ.get("RAY_ADDRESS") or None
+        address = address or env(RAY_ADDRESS) or None
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                                       "configure_logging": False}

@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
+import re
 from functools import cache
 from typing import Any, ClassVar
 
 from distillhub.errors import DistillhubError, InvalidDatasetError, UnknownNameError
 from distillhub.families.base import TaskFamily
 
-__all__ = ["ATARI_ACTIONS", "ATARI_PREPROCESSING", "AtariFamily", "ale_games", "atari_task", "canonical_game", "game_of",
+__all__ = ["ATARI_ACTIONS", "ATARI_PREPROCESSING", "AtariFamily", "ale_games", "atari_action_names", "atari_task", "canonical_game", "game_of",
            "n_actions_of"]
 
 # minimal action sets of the paper's games (the authors' files are read against these); any other game
@@ -22,6 +23,9 @@ ATARI_PREPROCESSING = (
 SUFFIX = "NoFrameskip-v4"
 PIPELINE_NAMES = ("ale-vector", "gymnasium")
 ARCHITECTURE = "nature-cnn (alpha_a)"
+ATARI_SLOT_BYTES = 2_200_000
+"""Measured resident memory of one evaluation episode slot: ale-py's AtariVectorEnv about 2.05 MB
+(gymnasium's wrappers 0.87 MB), frames and buffers included."""
 
 
 @cache
@@ -70,7 +74,7 @@ def n_actions_of(game: str) -> int:
 def atari_task(game: str, pipeline: str = "ale-vector"):
     """``pipeline`` is the preprocessing implementation a dataset was made with: ``ale-vector`` or
     ``gymnasium`` (the authors' AtariPreprocessing + FrameStackObservation); the evaluator uses it."""
-    from distillhub.envs.tasks import Task
+    from distillhub.tasks import Task
 
     if game not in ATARI_ACTIONS and game not in ale_games():
         raise UnknownNameError("Atari game", game, ale_games())
@@ -91,6 +95,25 @@ def _is_env_id(env_id: str) -> bool:
 def game_of(task) -> str:
     """The ALE game name of an Atari task (``Pong`` of ``PongNoFrameskip-v4``)."""
     return task.env_id.removesuffix(SUFFIX)
+
+
+def atari_action_names(task) -> list[str]:
+    """The game's minimal action set as ale-py names it (``NOOP``, ``FIRE``, ``UPRIGHT``...); indices
+    when ale-py is not installed."""
+    game = game_of(task)
+    names: list[str] = []
+    try:
+        from ale_py import ALEInterface, LoggerMode, roms
+
+        ALEInterface.setLoggerMode(LoggerMode.Error)
+        rom = roms.get_rom_path(re.sub(r"(?<!^)(?=[A-Z])", "_", game).lower())
+        if rom is not None:  # None: a game whose ROM ale-py does not ship
+            ale = ALEInterface()
+            ale.loadROM(rom)
+            names = [a.name for a in ale.getMinimalActionSet()]
+    except Exception:  # noqa: BLE001 - ale-py missing or a ROM it does not ship: fall back to indices
+        names = []
+    return names if len(names) == task.n_actions else [f"action {i}" for i in range(task.n_actions)]
 
 
 STATE_SPREAD_STEPS = 256
@@ -181,23 +204,23 @@ class AtariFamily(TaskFamily):
         return states
 
     def slot_bytes(self, task, width: int, has_learners: bool) -> float:
-        from distillhub.evaluate.guards import _ATARI_SLOT, _CNN_ACTIVATIONS
+        from distillhub.learners.cost import CNN_ACTIVATIONS
 
-        return _ATARI_SLOT + 4 * (3 * _CNN_ACTIVATIONS + 8 * task.n_actions) * has_learners
+        return ATARI_SLOT_BYTES + 4 * (3 * CNN_ACTIVATIONS + 8 * task.n_actions) * has_learners
 
     def learner_cost(self, task, specs, level: int):
-        from distillhub.evaluate.guards import _CNN_ACTIVATIONS, _cnn_params
+        from distillhub.learners.cost import CNN_ACTIVATIONS, cnn_params
 
-        return _cnn_params(level, task.n_actions), 0, _CNN_ACTIVATIONS + task.n_actions
+        return cnn_params(level, task.n_actions), 0, CNN_ACTIVATIONS + task.n_actions
 
     # ------------------------------------------------------------------ learners
     def policy_learner(self, task, level: int = 0):
-        from distillhub.distill.policies import CNNLearner
+        from distillhub.policies import CNNLearner
 
         return CNNLearner(task, level)
 
     def critic(self, task, g):
-        from distillhub.distill.policies import NatureCNN
+        from distillhub.policies import NatureCNN
 
         return NatureCNN(1, g)
 
@@ -225,7 +248,7 @@ class AtariFamily(TaskFamily):
 
     # ------------------------------------------------------------------ datasets
     def check_encoder(self, ds, where: str) -> None:
-        from distillhub.learners.cnn import N_LAYERS, _shapes, encoder_keys
+        from distillhub.learners.cnn import N_LAYERS, encoder_keys, layer_shapes
 
         task = ds.task
         level = (ds.card.meta.get("encoder") or {}).get("level") or 0
@@ -241,7 +264,7 @@ class AtariFamily(TaskFamily):
         missing = [k for k in want if k not in ds.extras]
         if missing:
             raise InvalidDatasetError(f"{where}: encoder level {level} needs tensor `{missing[0]}`", field=missing[0])
-        shapes = _shapes(task.n_actions)
+        shapes = layer_shapes(task.n_actions)
         for i in range(level):
             for key, shape in zip(encoder_keys(i + 1)[-2:], (shapes[i][1], shapes[i][1][:1])):
                 if tuple(ds.extras[key].shape) != tuple(shape):
@@ -274,6 +297,6 @@ class AtariFamily(TaskFamily):
 
     # ------------------------------------------------------------------ pictures
     def figure(self, ds, max_instances):
-        from distillhub.plots import _atari_figure
+        from distillhub.plots.datasets import atari_figure
 
-        return _atari_figure(ds, max_instances or 6)
+        return atari_figure(ds, max_instances or 6, atari_action_names(ds.task))

@@ -6,20 +6,20 @@ from __future__ import annotations
 import re
 from typing import TYPE_CHECKING, Any
 
+from distillhub.envs import ENV_ID
 from distillhub.errors import InvalidDatasetError
 from distillhub.families.base import TaskFamily
 
 if TYPE_CHECKING:
-    from distillhub.envs.tasks import Task
+    from distillhub.tasks import Task
 
 __all__ = ["ENV_ID", "CartPoleFamily", "cartpole_task"]
 
-ENV_ID = "distillhub/NDCartPole-v0"
 _NAME_RE = re.compile(r"^cartpole-(\d+)d$")
 
 
 def cartpole_task(dims: object) -> Task:
-    from distillhub.envs.tasks import Task
+    from distillhub.tasks import Task
 
     if not isinstance(dims, int) or isinstance(dims, bool) or dims < 1:
         raise InvalidDatasetError(f"cart-pole dims must be a positive integer, got {dims!r}", field="task.env_kwargs.dims")
@@ -87,6 +87,6 @@ class CartPoleFamily(TaskFamily):
         return None
 
     def figure(self, ds, max_instances):
-        from distillhub.plots import _cartpole_figure
+        from distillhub.plots.datasets import cartpole_figure
 
-        return _cartpole_figure(ds, max_instances or 8)
+        return cartpole_figure(ds, max_instances or 8)

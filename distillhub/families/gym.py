@@ -55,7 +55,7 @@ def gym_task(env_id: str):
     """The task of gymnasium environment ``env_id``, read off its spaces (made once and closed)."""
     import gymnasium as gym
 
-    from distillhub.envs.tasks import Task
+    from distillhub.tasks import Task
 
     env = _make(env_id)
     try:
@@ -122,7 +122,7 @@ class GymFamily(TaskFamily):
     def random_sample(self, task, device):
         if task.action_space != "continuous":
             return None
-        from distillhub.families.mujoco import uniform_box_sampler
+        from distillhub.envs.vector import uniform_box_sampler
 
         return uniform_box_sampler(task.env_id, device)
 
@@ -178,7 +178,7 @@ class GymTrainEnv:
     restores classic-control environments exactly; an environment without a ``state`` array (Box2D)
     resumes with fresh episodes, and the run says so."""
 
-    norm = None  # raw observations (distillhub.protocols.TrainEnv.norm)
+    norm = None  # raw observations (distillhub.envs.protocols.TrainEnv.norm)
 
     def __init__(self, task, n_envs: int) -> None:
         made = [_make(task.env_id) for _ in range(n_envs)]

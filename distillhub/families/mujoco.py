@@ -22,13 +22,16 @@ MUJOCO_V5 = {
     "InvertedDoublePendulum": (9, 1), "Reacher": (10, 2), "Walker2d": (17, 6),
 }
 MUJOCO_SIZES = {"v4": MUJOCO_V4, "v5": MUJOCO_V5}
+MUJOCO_SLOT_BYTES, MUJOCO_BYTES_PER_OBS = 500_000, 1_600
+"""Measured resident memory of one evaluation episode slot (gymnasium's SyncVectorEnv: Hopper-v4 0.55 MB,
+Humanoid-v4 1.1 MB), as a base plus a part per observation dimension."""
 PREPROCESSING = "observations normalised by running mean/variance, clipped to +-10"
 
 
 def mujoco_task(env: str, version: str = "v4"):
     """``env`` (``Hopper``) at gymnasium ``version`` ``v4`` (the published datasets; short name ``hopper``)
     or ``v5`` (short name ``hopper-v5``): the version decides the observation and action sizes."""
-    from distillhub.envs.tasks import Task
+    from distillhub.tasks import Task
 
     if env not in MUJOCO_V4:
         raise UnknownNameError("MuJoCo environment", env, MUJOCO_V4)
@@ -99,12 +102,12 @@ class MuJoCoFamily(TaskFamily):
         return MuJoCoTrainEnv(task.env_id, n_envs)
 
     def random_sample(self, task, device):
+        from distillhub.envs.vector import uniform_box_sampler
+
         return uniform_box_sampler(task.env_id, device)
 
     def slot_bytes(self, task, width: int, has_learners: bool) -> float:
-        from distillhub.evaluate.guards import _MUJOCO_PER_OBS, _MUJOCO_SLOT
-
-        return _MUJOCO_SLOT + _MUJOCO_PER_OBS * task.obs_dim + 4 * (3 * width + 8 * task.n_actions)
+        return MUJOCO_SLOT_BYTES + MUJOCO_BYTES_PER_OBS * task.obs_dim + 4 * (3 * width + 8 * task.n_actions)
 
     # ------------------------------------------------------------------ datasets
     def size_hint(self, task, n: int) -> str:
@@ -131,22 +134,6 @@ class MuJoCoFamily(TaskFamily):
                 "provenance": {"obs_normalization": "not saved upstream: estimate it by a warm-up before scoring"}}
 
     def figure(self, ds, max_instances):
-        from distillhub.plots import _mujoco_figure
+        from distillhub.plots.datasets import mujoco_figure
 
-        return _mujoco_figure(ds, max_instances or 128)
-
-
-def uniform_box_sampler(env_id: str, device):
-    """Actions uniform in a gymnasium ``Box`` action space's bounds (the random agent of continuous control)."""
-    import warnings
-
-    import gymnasium as gym
-    import torch
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        space = gym.make(env_id).action_space
-    if not isinstance(space, gym.spaces.Box):
-        raise DistillhubError(f"`{env_id}` has a {type(space).__name__} action space; continuous control needs a Box")
-    low, high = (torch.as_tensor(b, dtype=torch.float32, device=device) for b in (space.low, space.high))
-    return lambda z, g: low + (high - low) * torch.rand(z.shape, generator=g, device=z.device)
+        return mujoco_figure(ds, max_instances or 128)

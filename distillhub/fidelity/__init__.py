@@ -8,9 +8,10 @@
 - :mod:`.study`: the study itself, :func:`run_fidelity` (``distillhub fidelity``, ``dh.fidelity``).
 """
 
+from distillhub.fidelity.batched_ppo import BatchedPPO, train_policies
 from distillhub.fidelity.groundtruth import ground_truth
 from distillhub.fidelity.metrics import rank_metrics
-from distillhub.fidelity.ppo import BatchedPPO, PPOConfig, train_policies
+from distillhub.fidelity.ppo import PPOConfig
 from distillhub.fidelity.proxies import one_step_scores, random_dataset, synflow
 from distillhub.fidelity.study import FidelityResult, FidelitySettings, run_fidelity
 

@@ -28,12 +28,13 @@ from typing import Any
 
 import pandas as pd
 
-from distillhub.envs.tasks import Task, task_from_dict
 from distillhub.errors import InvalidSettingsError
 from distillhub.executors.base import Executor
-from distillhub.fidelity.ppo import PPOConfig, check_trainable, effective_config, shape_key, train_one, train_policies
+from distillhub.fidelity.batched_ppo import train_policies
+from distillhub.fidelity.ppo import PPOConfig, check_trainable, effective_config, shape_key, train_one
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_device
+from distillhub.tasks import Task, task_from_dict
 
 __all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "ground_truth"]
 

@@ -19,12 +19,12 @@ import numpy as np
 import torch
 
 from distillhub.dataset import Dataset
-from distillhub.envs.tasks import Task
 from distillhub.evaluate.core import plan_cell
 from distillhub.executors.base import Executor
 from distillhub.learners.distributions import get_distribution
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward
+from distillhub.tasks import Task
 
 __all__ = ["one_step_scores", "random_dataset", "synflow"]
 
@@ -35,7 +35,7 @@ def one_step_scores(dataset: Dataset, specs: Sequence[LearnerSpec], *, n_learner
     """The mean score of ``n_learners`` learners of each architecture, trained one step on ``dataset``,
     over ``n_episodes`` episodes each: one evaluator cell per architecture, with ``seed``, run by
     ``executor`` (default: here)."""
-    from distillhub.evaluate.tables import run_cells
+    from distillhub.evaluate.core import run_cells
 
     plans = [plan_cell(dataset, get_distribution(str(spec)), n_learners=n_learners, n_episodes=n_episodes, seed=seed,
                        device=device) for spec in specs]

@@ -130,14 +130,14 @@ def _sparse_linear(h: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int
     return (out + b).unsqueeze(1)
 
 
-def _shapes(n_actions: int) -> list[tuple[str, tuple[int, ...]]]:
+def layer_shapes(n_actions: int) -> list[tuple[str, tuple[int, ...]]]:
     return [("conv", (32, 4, 8, 8)), ("conv", (64, 32, 4, 4)), ("conv", (64, 64, 3, 3)),
             ("linear", (512, 3136)), ("linear", (n_actions, 512))]
 
 
 @dataclass
 class CNNBatch:
-    """``n`` alpha_a learners above a frozen encoder of ``level`` layers (a :class:`distillhub.protocols.Learners`;
+    """``n`` alpha_a learners above a frozen encoder of ``level`` layers (a :class:`distillhub.learners.protocols.Learners`;
     one stack, so ``order`` is the identity and :meth:`unsort` returns its input)."""
 
     specs: list[LearnerSpec]
@@ -170,7 +170,7 @@ class CNNBatch:
     def init(cls, specs: list[LearnerSpec], n_actions: int, generator: torch.Generator, *, level: int = 0,
              encoder: dict[str, torch.Tensor] | None = None, device="cpu") -> CNNBatch:
         _act_of(specs)  # one activation per batch
-        layers = _shapes(n_actions)[level:]
+        layers = layer_shapes(n_actions)[level:]
         weights: list[list[torch.Tensor]] = [[] for _ in layers]
         biases: list[list[torch.Tensor]] = [[] for _ in layers]
         for spec in specs:

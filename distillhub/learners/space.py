@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -306,8 +305,3 @@ def load_space(ref: str | os.PathLike | dict | SearchSpace) -> SearchSpace:
 
     raise InvalidSpecError(f"unknown search space `{text}`{did_you_mean(text, BUILTIN_SPACES)}: name a built-in space "
                            f"({', '.join(BUILTIN_SPACES)}) or a YAML file")
-
-
-def space_ids(specs: Sequence[LearnerSpec]) -> list[str]:
-    """The stable ids (spec strings) of ``specs``."""
-    return [str(s) for s in specs]

@@ -161,7 +161,7 @@ class LearnerBatch:
 
     ``order[i]`` is the original position of the i-th learner in stack order; a forward pass
     takes inputs and returns outputs in stack order, and :meth:`unsort` restores the caller's order.
-    (The evaluator's contract for it: :class:`distillhub.protocols.Learners`.)
+    (The evaluator's contract for it: :class:`distillhub.learners.protocols.Learners`.)
     """
 
     stacks: list[MLPStack]

@@ -7,39 +7,17 @@
 from __future__ import annotations
 
 import os
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from distillhub.errors import DatasetNotFoundError, did_you_mean
+from distillhub.registry.sources.bundled import NAMESPACE, bundled_names, bundled_path
 
 if TYPE_CHECKING:
     from distillhub.dataset import Dataset
 
 __all__ = ["NAMESPACE", "bundled_names", "bundled_path", "load_dataset"]
 
-NAMESPACE = "distillhub"
-
-
-def _data_root() -> Path:
-    return Path(str(resources.files("distillhub").joinpath("data")))
-
-
-def bundled_names() -> list[str]:
-    """Names of the datasets shipped inside the package."""
-    root = _data_root()
-    if not root.is_dir():
-        return []
-    return sorted(p.name for p in root.iterdir() if (p / "dataset.safetensors").is_file())
-
-
-def bundled_path(name: str) -> Path | None:
-    """The package's folder of a bundled dataset (``cartpole-2d-k3``, ``distillhub/cartpole-2d-k3@1.0.0``), or None."""
-    short = name.split("@", 1)[0]
-    if short.startswith(NAMESPACE + "/"):
-        short = short[len(NAMESPACE) + 1 :]
-    path = _data_root() / short
-    return path if (path / "dataset.safetensors").is_file() else None
 
 
 def load_dataset(name_or_path: str | os.PathLike, *, mirror: str | os.PathLike | None = None,

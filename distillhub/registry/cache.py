@@ -25,6 +25,8 @@ from typing import Any
 
 from filelock import FileLock, Timeout
 
+from distillhub.constants import CACHE, XDG_CACHE_HOME, env
+
 __all__ = [
     "cache_root",
     "cached_entries",
@@ -42,10 +44,10 @@ LEGACY_STAGING_AGE_S = 3600.0  # `tmp/pull-*` folders of distillhub 0.1.0, which
 
 def cache_root() -> Path:
     """``DISTILLHUB_CACHE``, else ``$XDG_CACHE_HOME/distillhub``, else ``~/.cache/distillhub``."""
-    env = os.environ.get("DISTILLHUB_CACHE")
-    if env:
-        return Path(env).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    folder = env(CACHE)
+    if folder:
+        return Path(folder).expanduser()
+    base = env(XDG_CACHE_HOME) or Path.home() / ".cache"
     return Path(base) / "distillhub"
 
 

@@ -9,16 +9,16 @@ paper authors'. An unqualified name resolves to ours first, then to the paper's.
 
 from __future__ import annotations
 
-import os
 import re
 import sys
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from distillhub.card import Card, parse_card, validate_card
+from distillhub.card import parse_card, validate_card
+from distillhub.constants import INDEX, env
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, did_you_mean
+from distillhub.registry.entry import IndexEntry
 from distillhub.registry.sources import SOURCES
 
 __all__ = ["NAMESPACES", "IndexEntry", "index_dir", "load_index", "parse_ref", "resolve"]
@@ -27,32 +27,11 @@ NAMESPACES = ("distillhub", "rl2sl")  # resolution order of unqualified names
 _SHA = re.compile(r"^[0-9a-f]{64}$")
 
 
-@dataclass(frozen=True)
-class IndexEntry:
-    name: str  # namespace/name
-    card: Card
-    path: Path
-
-    @property
-    def source(self) -> dict[str, Any]:
-        return self.card.meta["source"]
-
-    @property
-    def version(self) -> str:
-        return str(self.card.meta["version"])
-
-    @property
-    def revision(self) -> str:
-        """The pinned revision: the commit for an hf source, else the card's version."""
-        src = self.source
-        return str(src.get("revision") or self.version)
-
-
 def index_dir() -> Path:
     """``DISTILLHUB_INDEX``, else the project's ``cards/``, else the copy installed under ``share/``."""
-    env = os.environ.get("DISTILLHUB_INDEX")
-    if env:
-        return Path(env).expanduser()
+    folder = env(INDEX)
+    if folder:
+        return Path(folder).expanduser()
     here = Path(__file__).resolve().parents[2] / "cards"
     if here.is_dir():
         return here

@@ -18,9 +18,9 @@ from typing import Any
 
 import torch
 
+from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
 from distillhub.card import parse_card
-from distillhub.dataset import CARD_FILE, TENSORS_FILE, Dataset, file_problem, sha256_file
-from distillhub.envs.tasks import ATARI_ACTIONS, MUJOCO_V4, Task, parse_task
+from distillhub.dataset import Dataset
 from distillhub.errors import (
     DatasetNotFoundError,
     DistillhubError,
@@ -29,6 +29,9 @@ from distillhub.errors import (
     UnsafeFileError,
 )
 from distillhub.families import get_family
+from distillhub.families.atari import ATARI_ACTIONS
+from distillhub.families.mujoco import MUJOCO_V4
+from distillhub.tasks import Task, parse_task
 
 __all__ = ["LEGACY_SUFFIXES", "import_legacy", "known_upstream", "safe_torch_load", "save_imported"]
 

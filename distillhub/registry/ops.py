@@ -141,7 +141,8 @@ def _in_place(source: Source, label: str) -> Path:
 
 def _load_cached(dest: Path, pin: str | None, label: str) -> Dataset:
     """A cached entry, checked against the index's pin: the entry's own card could have been rewritten with it."""
-    from distillhub.dataset import TENSORS_FILE, Dataset, file_problem, sha256_file
+    from distillhub.artifact import TENSORS_FILE, file_problem, sha256_file
+    from distillhub.dataset import Dataset
 
     problem = file_problem(dest / TENSORS_FILE)
     if problem is None and pin is not None:
@@ -160,7 +161,7 @@ def verify(names: list[str] | None = None) -> pd.DataFrame:
     the result's ``attrs["stale_staging"]`` lists them."""
     import pandas as pd
 
-    from distillhub.dataset import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
+    from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
 
     index = load_index()
     stale = cache.clean_stale_staging()

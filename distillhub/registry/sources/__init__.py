@@ -17,7 +17,7 @@ from distillhub.registry.sources.https import HttpsSource, LegacySource
 from distillhub.registry.sources.transfer import copy_verified, fetch_url, mirror_dir, mirror_path, offline
 
 if TYPE_CHECKING:
-    from distillhub.registry.index import IndexEntry
+    from distillhub.registry.entry import IndexEntry
 
 __all__ = ["SOURCES", "CardSource", "HfRepoSource", "Source", "Target", "copy_verified", "fetch_url", "mirror_dir",
            "mirror_path", "offline", "source_for"]

@@ -24,7 +24,7 @@ from distillhub.errors import ChecksumError, DatasetNotFoundError, InvalidDatase
 from distillhub.registry import cache
 
 if TYPE_CHECKING:
-    from distillhub.registry.index import IndexEntry
+    from distillhub.registry.entry import IndexEntry
 
 __all__ = ["CardSource", "Source", "Target"]
 
@@ -78,7 +78,7 @@ class Source(Protocol):
 
 def check_tensors(art: Path, sha: str, label: str) -> None:
     """Raise :class:`ChecksumError` unless ``art``'s dataset.safetensors hashes to ``sha``."""
-    from distillhub.dataset import TENSORS_FILE, sha256_file
+    from distillhub.artifact import TENSORS_FILE, sha256_file
 
     actual = sha256_file(art / TENSORS_FILE)
     if actual != sha:

@@ -2,12 +2,37 @@
 
 from __future__ import annotations
 
+from importlib import resources
 from pathlib import Path
 
 from distillhub.errors import DistillhubError
 from distillhub.registry.sources.base import CardSource, Target
 
-__all__ = ["BundledSource"]
+__all__ = ["NAMESPACE", "BundledSource", "bundled_names", "bundled_path"]
+
+
+NAMESPACE = "distillhub"
+
+
+def _data_root() -> Path:
+    return Path(str(resources.files("distillhub").joinpath("data")))
+
+
+def bundled_names() -> list[str]:
+    """Names of the datasets shipped inside the package."""
+    root = _data_root()
+    if not root.is_dir():
+        return []
+    return sorted(p.name for p in root.iterdir() if (p / "dataset.safetensors").is_file())
+
+
+def bundled_path(name: str) -> Path | None:
+    """The package's folder of a bundled dataset (``cartpole-2d-k3``, ``distillhub/cartpole-2d-k3@1.0.0``), or None."""
+    short = name.split("@", 1)[0]
+    if short.startswith(NAMESPACE + "/"):
+        short = short[len(NAMESPACE) + 1 :]
+    path = _data_root() / short
+    return path if (path / "dataset.safetensors").is_file() else None
 
 
 class BundledSource(CardSource):
@@ -18,7 +43,6 @@ class BundledSource(CardSource):
     in_cache = False
 
     def cached(self, revision: str | None = None) -> Path | None:
-        from distillhub.registry import bundled_path
 
         return bundled_path(self.spec["path"])
 

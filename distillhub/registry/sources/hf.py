@@ -12,12 +12,12 @@ distillhub cache entry stays self-contained. huggingface_hub draws its own progr
 from __future__ import annotations
 
 import logging
-import os
 import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from distillhub.constants import HF_ENDPOINT, env
 from distillhub.errors import (
     ChecksumError,
     DatasetNotFoundError,
@@ -44,7 +44,7 @@ def parse_hf(ref: str) -> tuple[str, str | None]:
 
 def hf_endpoint() -> str | None:
     """``HF_ENDPOINT`` as set now (huggingface_hub reads it once, at import), or None for huggingface.co."""
-    return os.environ.get("HF_ENDPOINT") or None
+    return env(HF_ENDPOINT)
 
 
 def hf_error(exc: Exception, repo: str, revision: str | None, filename: str, *, local_only: bool = False) -> Exception:
@@ -113,8 +113,7 @@ def hf_download(repo: str, filename: str, dest: Path, sha256: str | None, *, rev
 def download_artifact(repo: str, revision: str | None, art: Path, sha: str | None) -> str | None:
     """dataset.safetensors and README.md of ``repo`` at ``revision`` into ``art`` (and the card's preview
     picture where the card embeds it); returns the commit they came from."""
-    from distillhub.artifact import CARD_FILE, TENSORS_FILE
-    from distillhub.plots import PREVIEW_FILE
+    from distillhub.artifact import CARD_FILE, PREVIEW_FILE, TENSORS_FILE
 
     commit = hf_download(repo, TENSORS_FILE, art / TENSORS_FILE, sha, revision=revision)
     pinned = commit or revision  # the card and picture of the very commit the tensors came from

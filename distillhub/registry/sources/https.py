@@ -60,8 +60,8 @@ class LegacySource(HttpsSource):
     kind = "legacy"
 
     def fetch(self, target: Target, art: Path, *, scratch: Path, mirror: Path | None, progress: bool) -> Target:
-        from distillhub import __version__
         from distillhub.artifact import TENSORS_FILE
+        from distillhub.constants import version
         from distillhub.registry.legacy import import_legacy
 
         files = {}
@@ -80,7 +80,7 @@ class LegacySource(HttpsSource):
         card.meta.pop("source", None)
         card.meta["provenance"] = dict(card.meta["provenance"])
         card.meta["provenance"]["conversion"] = {
-            "by": f"distillhub {__version__} pull",
+            "by": f"distillhub {version()} pull",
             "from": [{k: f[k] for k in ("role", "url", "sha256")} for f in self.spec["files"]],
             "loader": "torch.load(weights_only=True)",
         }

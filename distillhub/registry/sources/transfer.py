@@ -17,6 +17,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from distillhub.constants import DOWNLOAD_TIMEOUT, MIRROR, OFFLINE, env, env_flag
 from distillhub.errors import ChecksumError, DatasetNotFoundError, DistillhubError, SourceUnavailableError
 
 __all__ = ["copy_verified", "download_timeout", "fetch_url", "mirror_dir", "mirror_path", "offline", "size_limit"]
@@ -28,12 +29,12 @@ DEFAULT_DOWNLOAD_TIMEOUT = 600.0  # seconds for one file, all told
 
 def offline() -> bool:
     """Whether ``HF_HUB_OFFLINE`` or ``DISTILLHUB_OFFLINE`` is set now (huggingface_hub reads its own once, at import)."""
-    return any(os.environ.get(v, "").lower() in ("1", "true", "yes", "on") for v in ("HF_HUB_OFFLINE", "DISTILLHUB_OFFLINE"))
+    return env_flag(*OFFLINE)
 
 
 def mirror_dir(mirror: str | os.PathLike | None = None) -> Path | None:
     """The mirror folder given (``--mirror``) or named by ``DISTILLHUB_MIRROR``, or None."""
-    value = mirror or os.environ.get("DISTILLHUB_MIRROR")
+    value = mirror or env(MIRROR)
     if not value:
         return None
     path = Path(value).expanduser()
@@ -64,7 +65,7 @@ def size_limit(size: int | None) -> int | None:
 
 def download_timeout() -> float:
     """Seconds one file's download may take in all: ``DISTILLHUB_DOWNLOAD_TIMEOUT``, default 600."""
-    text = os.environ.get("DISTILLHUB_DOWNLOAD_TIMEOUT", "").strip()
+    text = (env(DOWNLOAD_TIMEOUT) or "").strip()
     if not text:
         return DEFAULT_DOWNLOAD_TIMEOUT
     try:

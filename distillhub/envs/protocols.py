@@ -1,14 +1,10 @@
-"""The contracts between distillhub's parts, named: what a caller may rely on of an object it is handed.
+"""The contracts of distillhub's environments, named: what a caller may rely on of an environment it is handed.
 
 * :class:`BatchedEnv`: the evaluator's batch of episodes, one per slot (``BatchedNDCartPole``,
   ``BatchedAtari``, ``BatchedMuJoCo``, the gym family's episodes); :class:`PipelinedEnv` the extension an
   env with emulator ``parts`` adds (``BatchedAtari``), and :class:`EnvPart` one such part;
 * :class:`TrainEnv`: the auto-resetting environments PPMO and PPO train in, whose state checkpoints
-  (:mod:`distillhub.envs.training`, ``GymTrainEnv``);
-* :class:`Learners`: a batch of learners the evaluator trains one step and plays (``LearnerBatch``,
-  ``CNNBatch``);
-* :class:`Run` (with :class:`RunSettings`): what :func:`distillhub.distill.runlog.drive` and ``start``
-  expect of a training run (``PPMORun``, ``PPORun``).
+  (:mod:`distillhub.envs.training`, ``GymTrainEnv``).
 
 Every implementation has every member, with a default where it has nothing to say (``parts = ()``,
 ``supports_reorder = False``, ``close()`` doing nothing, ``norm = None``), so callers ask the object
@@ -19,20 +15,16 @@ Importing this module imports neither torch nor an emulator.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
-    from pathlib import Path
 
     import torch
-    from typing_extensions import Self
 
-    from distillhub.envs.mujoco import RunningNorm
-    from distillhub.envs.tasks import Task
-    from distillhub.learners.spec import LearnerSpec
+    from distillhub.envs.norm import RunningNorm
 
-__all__ = ["BatchedEnv", "EnvPart", "Learners", "PipelinedEnv", "Run", "RunSettings", "StepResult", "TrainEnv"]
+__all__ = ["BatchedEnv", "EnvPart", "PipelinedEnv", "StepResult", "TrainEnv"]
 
 StepResult = tuple["torch.Tensor", "torch.Tensor", "torch.Tensor", "torch.Tensor"]
 """``(obs, reward, terminated, truncated)`` of one step, each shaped like the batch (``obs`` with the
@@ -156,99 +148,4 @@ class TrainEnv(Protocol):
         ...
 
     def close(self) -> None:
-        ...
-
-
-@runtime_checkable
-class Learners(Protocol):
-    """A batch of ``n`` learners trained and played together, in the batch's own order (``order[i]`` is
-    the caller's position of the ``i``-th learner; :meth:`unsort` maps per-learner results back). What
-    the evaluator and ``Dataset.train`` use of ``LearnerBatch`` and ``CNNBatch``."""
-
-    @property
-    def n(self) -> int: ...
-
-    @property
-    def specs(self) -> list[LearnerSpec]:
-        """The learners' specs, in the batch's order."""
-        ...
-
-    @property
-    def order(self) -> torch.Tensor: ...
-
-    @property
-    def device(self) -> torch.device:
-        """Where the learners' parameters are."""
-        ...
-
-    @property
-    def param_stacks(self) -> Sequence[Sequence[torch.Tensor]]:
-        """Every parameter, in stacks of tensors whose first axis is the learner, the stacks in the batch's
-        order (a ``LearnerBatch``: one per ``MLPStack``; a ``CNNBatch``: one)."""
-        ...
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Per-learner inputs ``[n, B, *obs]`` (or ``[B, *obs]`` shared) to outputs ``[n, B, out]``."""
-        ...
-
-    def trained(self, x: torch.Tensor, y: torch.Tensor, lr: torch.Tensor | float) -> Self:
-        """Every learner after one SGD step on ``(x, y)``."""
-        ...
-
-    def unsort(self, values: torch.Tensor) -> torch.Tensor:
-        """A per-learner tensor from the batch's order back to the caller's."""
-        ...
-
-    def cast(self, dtype: torch.dtype) -> Self:
-        """These learners for inference in ``dtype`` (their family's ``precisions`` say which)."""
-        ...
-
-
-@runtime_checkable
-class RunSettings(Protocol):
-    """The budget fields of a run's settings dataclass that the training loop reads (the run summary
-    writes every field)."""
-
-    __dataclass_fields__: ClassVar[dict[str, Any]]
-    time_budget_s: float
-    eval_every: int
-    checkpoint_every_s: float
-    checkpoint_every: int
-    threads: int
-
-
-@runtime_checkable
-class Run(Protocol):
-    """A resumable training run (``PPMORun``, ``PPORun``) as :func:`distillhub.distill.runlog.drive`,
-    ``start`` and ``write_run_summary`` drive it: the loop counts ``epoch`` and ``elapsed`` and appends
-    to ``history``; the run saves and restores itself."""
-
-    @property
-    def s(self) -> RunSettings:
-        """The run's settings (a dataclass)."""
-        ...
-
-    @property
-    def task(self) -> Task: ...
-
-    @property
-    def out(self) -> Path:
-        """The run's folder."""
-        ...
-
-    epoch: int
-    elapsed: float
-    """Training seconds so far (evaluation included), over every resume."""
-    history: list[dict[str, Any]]
-    """One curve row per (meta-)epoch."""
-
-    @property
-    def checkpoint_path(self) -> Path: ...
-
-    def checkpoint(self) -> None:
-        """Write the checkpoint (atomically) and the curves."""
-        ...
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Continue from a checkpoint (refusing one made with other settings)."""
         ...

@@ -18,15 +18,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from distillhub.envs.tasks import Task
-from distillhub.evaluate.rollout import sample_actions
+from distillhub.learners.sampling import sample_actions
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward, sgd_step
+from distillhub.tasks import Task
 
 __all__ = [
     "CNNLearner",
@@ -37,8 +38,9 @@ __all__ = [
     "Policy",
     "categorical",
     "gaussian",
-    "learner_family",
     "make_critic",
+    "mlp_critic",
+    "policy_for",
 ]
 
 Params = tuple[torch.Tensor, ...]
@@ -222,7 +224,7 @@ class CNNLearner:
         return self.head(theta, self.encode(obs, data))
 
 
-def learner_family(task: Task, level: int = 0) -> MLPLearner | GaussianLearner | CNNLearner:
+def policy_for(task: Task, level: int = 0) -> MLPLearner | GaussianLearner | CNNLearner:
     """How PPMO and PPO sample, train and run ``task``'s learners (its family decides)."""
     return task.impl.policy_learner(task, level)
 
@@ -270,7 +272,7 @@ class EncoderCritic(nn.Module):
     are gone. The encoder belongs to the dataset (and its checkpoint); only the head is this module's."""
 
     def __init__(self, encoder: dict[str, nn.Parameter], level: int, g: torch.Generator) -> None:
-        from distillhub.learners.cnn import N_LAYERS, _shapes
+        from distillhub.learners.cnn import N_LAYERS, layer_shapes
 
         super().__init__()
         if not 1 <= level < N_LAYERS:
@@ -278,7 +280,7 @@ class EncoderCritic(nn.Module):
         self.level = level
         self._encoder = encoder  # not registered: DistilledData owns, optimises and saves it
         params = []
-        layers = _shapes(1)[level:]
+        layers = layer_shapes(1)[level:]
         for i, (kind, shape) in enumerate(layers):
             w = torch.empty(shape[0], math.prod(shape[1:]))
             nn.init.orthogonal_(w, gain=1.0 if i == len(layers) - 1 else math.sqrt(2), generator=g)
@@ -296,6 +298,22 @@ class EncoderCritic(nn.Module):
         from distillhub.learners.cnn import encoder_forward
 
         return self.head(encoder_forward(self._encoder, obs, self.level))
+
+
+def mlp_critic(obs_dim: int, generator: torch.Generator, *, h: int = 64, L: int = 2) -> nn.Sequential:
+    """The alpha_c-shaped value network: tanh MLP, orthogonal init, output gain 1.0."""
+    widths = [obs_dim] + [h] * L + [1]
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(pairwise(widths)):
+        lin = nn.Linear(a, b)
+        last = i == len(widths) - 2
+        with torch.no_grad():
+            nn.init.orthogonal_(lin.weight, gain=1.0 if last else math.sqrt(2), generator=generator)
+            lin.bias.zero_()
+        layers.append(lin)
+        if not last:
+            layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
 
 
 def make_critic(task: Task, g: torch.Generator) -> nn.Module:
