@@ -1,8 +1,9 @@
-"""Evaluator benchmark: one 100 x 100 cell per distribution on 2-D cart-pole, the whole of Table 1,
-and a naive per-episode loop (one gymnasium env, one learner, step by step) for scale.
+"""Evaluator benchmark: the README's main job (one 100 x 100 lambda cell of the authors' 2-D set) on 1 and 2
+workers against its FLOP bound, one cell per distribution, Table 1 before and after the fixed chunks of
+evaluation protocol v2, and a naive per-episode loop (one gymnasium env, one learner, step by step) for scale.
 
-    python benchmarks/bench_eval.py            # cells + naive loop
-    python benchmarks/bench_eval.py --table1   # also the full Table 1 (10 datasets x 6 distributions)
+    python benchmarks/bench_eval.py            # the single cell on 1 and 2 workers, its FLOP bound, cells, naive loop
+    python benchmarks/bench_eval.py --table1   # also Table 1 (60 cells) under protocol v1 and v2, in one run
     python benchmarks/bench_eval.py --load 2   # threads under load: one 100x100 cell on 1 thread and on the
                                                # machine's default, with 2 busy processes beside it
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import gymnasium as gym
@@ -27,6 +29,7 @@ import torch
 
 import distillhub.envs  # noqa: F401  (registers the environment)
 from distillhub.evaluate.core import evaluate
+from distillhub.executors import LocalExecutor
 from distillhub.experiments import load_experiment, run_experiment
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import MLPStack, mlp_forward
@@ -52,6 +55,86 @@ def naive_episodes(ds, n_episodes: int) -> float:
             obs, _, term, trunc, _ = env.step(a)
             done = term or trunc
     return (time.perf_counter() - start) / n_episodes
+
+
+def matmul_rate(shape: tuple[int, int, int, int], repeats: int = 50) -> float:
+    """GFLOP/s of one thread on a batched matmul ``[b, m, k] @ [b, k, n]`` (``shape`` = b, m, k, n)."""
+    b, m, k, n = shape
+    x, w = torch.randn(b, m, k), torch.randn(b, k, n)
+    torch.bmm(x, w)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        torch.bmm(x, w)
+    return 2 * b * m * k * n * repeats / (time.perf_counter() - start) / 1e9
+
+
+def cell_flops(ds, result) -> dict[str, float]:
+    """The arithmetic of a cart-pole cell: every agent step's forward pass through its learner (2 FLOPs a
+    multiply-add, 1 an activation), the action's sampling (Gumbel-max: about 4 per logit), the environment's
+    Euler step (about 30 per axis), and the one-step training (forward and backward on k instances, about 3x a
+    forward). A cart-pole return is the number of steps, so the steps played are the scores times the episodes."""
+    from distillhub.learners.spec import LearnerSpec
+
+    d, a, k = ds.task.obs_dim, ds.task.n_actions, ds.k
+    steps = float(result.scores.sum()) * result.n_episodes
+    fwd = 0.0
+    for text in result.specs:
+        spec = LearnerSpec.parse(text)
+        widths = [d] + [spec.h] * spec.L + [a]
+        fwd += sum(2 * i * o + o for i, o in pairwise(widths))
+    fwd /= len(result.specs)
+    dims = ds.task.env_kwargs.get("dims", 1)
+    flops = {"learner forward": steps * fwd, "sampling": steps * 4 * a, "environment": steps * 30 * dims,
+             "one-step training": 3 * fwd * k * len(result.specs)}
+    flops["total"] = sum(flops.values())
+    flops["agent steps"] = steps
+    return flops
+
+
+def single_cell_rows(ds) -> list[dict]:
+    """The main job's cell (lambda, 100 x 100, seed 0) under protocol v2 on 1 and 2 local workers (the same bits),
+    under v1 (one chunk: one core) for comparison, and its FLOP bound at this CPU's measured matmul rates."""
+    rows = []
+    cells = {}
+    for label, kwargs in (("protocol v2, --workers 1", {"executor": LocalExecutor(processes=1)}),
+                          ("protocol v2, --workers 2", {"executor": LocalExecutor(processes=2)}),
+                          ("protocol v1 (one chunk), --workers 2", {"executor": LocalExecutor(processes=2),
+                                                                    "protocol": "v1"})):
+        start = time.perf_counter()
+        r = evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0, **kwargs)
+        cells[label] = (time.perf_counter() - start, r)
+        rows.append({"what": f"cell 100x100 lambda, {label}", "seconds": round(cells[label][0], 2),
+                     "mean score": round(float(r.scores.mean()), 1)})
+    t1, r1 = cells["protocol v2, --workers 1"]
+    t2, r2 = cells["protocol v2, --workers 2"]
+    same = bool((r1.scores == r2.scores).all())
+    rows.append({"what": f"speed-up of 2 workers over 1 (same scores bit for bit: {same})", "seconds": None,
+                 "mean score": None, "ratio": round(t1 / t2, 2)})
+    flops = cell_flops(ds, r2)
+    small = matmul_rate((25, 100, 64, 64))
+    peak = matmul_rate((1, 1024, 1024, 1024), repeats=5)
+    cores = 2
+    for name in ("learner forward", "sampling", "environment", "one-step training", "total"):
+        rows.append({"what": f"work: {name}", "seconds": None, "mean score": None, "GFLOP": round(flops[name] / 1e9, 2)})
+    for label, rate in ((f"the cell's own batched matmul ([25,100,64] @ [25,64,64]), {small:.1f} GFLOP/s a core", small),
+                        (f"a 1024^3 matmul, {peak:.1f} GFLOP/s a core", peak)):
+        bound = flops["total"] / (rate * 1e9 * cores)
+        rows.append({"what": f"FLOP bound on {cores} cores at {label}", "seconds": round(bound, 3), "mean score": None,
+                     "ratio": round(t2 / bound, 1)})
+    rows.append({"what": f"agent steps played: {flops['agent steps']:,.0f}", "seconds": None, "mean score": None})
+    return rows
+
+
+def table1_rows() -> list[dict]:
+    """Table 1 (60 cells of 100 x 100) under protocol v1 and v2 on the local auto executor, in one run."""
+    exp = load_experiment(ROOT / "eval/table1.yaml")
+    rows = []
+    for protocol in ("v1", "v2"):
+        start = time.perf_counter()
+        long, _ = run_experiment(exp, executor=LocalExecutor(processes="auto"), protocol=protocol)
+        rows.append({"what": f"Table 1 (60 cells of 100x100), protocol {protocol}, auto executor",
+                     "seconds": round(time.perf_counter() - start, 1), "mean score": round(float(long["mean"].mean()), 1)})
+    return rows
 
 
 def _spin() -> None:
@@ -96,21 +179,18 @@ def main() -> None:
     if args.load is not None:
         print(pd.DataFrame(thread_rows(ds, args.load, args.repeats)).to_string(index=False))
         return
-    rows = []
+    rows = single_cell_rows(ds)
     for dist in ["lambda", "ortho-1", "xe", "xe-1", "random-h", "random-L"]:
         r = evaluate(ds, dist, n_learners=100, n_episodes=100, seed=0)
-        rows.append({"what": f"cell 100x100 {dist}", "seconds": round(r.seconds, 2), "mean score": round(float(r.scores.mean()), 1)})
+        rows.append({"what": f"cell 100x100 {dist}, in process", "seconds": round(r.seconds, 2), "mean score": round(float(r.scores.mean()), 1)})
     per_ep = naive_episodes(ds, 10)
     rows.append({"what": "naive loop, per 100 episodes", "seconds": round(per_ep * 100, 2), "mean score": None})
     rows.append({"what": "naive loop, one 100x100 cell (extrapolated)", "seconds": round(per_ep * 10_000, 1), "mean score": None})
     if args.table1:
-        exp = load_experiment(ROOT / "eval/table1.yaml")
-        start = time.perf_counter()
-        long, _ = run_experiment(exp)
-        rows.append({"what": "Table 1 (60 cells of 100x100)", "seconds": round(time.perf_counter() - start, 1),
-                     "mean score": round(float(long["mean"].mean()), 1)})
-    print(f"dataset {ds.name}, torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print(pd.DataFrame(rows).to_string(index=False))
+        rows += table1_rows()
+    print(f"dataset {ds.name}, torch {torch.__version__}, {os.cpu_count()} cores; cells other than the first three "
+          "in this process (chunks on one thread each)")
+    print(pd.DataFrame(rows).fillna("").to_string(index=False))
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ _LAZY: dict[str, tuple[str, str]] = {
     "LearnerSpec": ("distillhub.learners.spec", "LearnerSpec"),
     "evaluate_grid": ("distillhub.api", "evaluate_grid_df"),
     "get_distribution": ("distillhub.learners.distributions", "get_distribution"),
-    "import_legacy": ("distillhub.registry.legacy", "import_legacy"),
+    "import_legacy": ("distillhub.api", "import_legacy"),
     "load": ("distillhub.api", "load"),
     "load_space": ("distillhub.learners.space", "load_space"),
     "score": ("distillhub.api", "score"),
@@ -108,7 +108,7 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # what a type checker and an IDE see: the calls (the subpackages stay importable by name)
     from distillhub.api import evaluate_df as evaluate
     from distillhub.api import evaluate_grid_df as evaluate_grid
-    from distillhub.api import load, score, train
+    from distillhub.api import import_legacy, load, score, train
     from distillhub.dataset import Dataset
     from distillhub.errors import DistillhubError
     from distillhub.evaluate.options import EvalOptions
@@ -116,4 +116,3 @@ if TYPE_CHECKING:  # what a type checker and an IDE see: the calls (the subpacka
     from distillhub.learners.distributions import get_distribution
     from distillhub.learners.space import load_space
     from distillhub.learners.spec import LearnerSpec
-    from distillhub.registry.legacy import import_legacy

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,7 +16,7 @@ import yaml
 
 from distillhub.errors import InvalidDatasetError
 
-__all__ = ["CARD_FORMAT", "CITATION", "Card", "card_summary", "parse_card", "render_card", "validate_card"]
+__all__ = ["CARD_FORMAT", "CITATION", "Card", "card_summary", "parse_card", "read_card_text", "render_card", "validate_card"]
 
 CARD_FORMAT = 1
 
@@ -111,7 +112,7 @@ def _is_number(v: Any) -> bool:
 def _check_fields(meta: dict[str, Any], source: str) -> None:
     """The nested fields' types and ranges (everything that reads a card relies on these), and what
     the evaluator implements: one plain SGD step on the MSE, an encoder of at most 4 layers."""
-    from distillhub.limits import MAX_K, MAX_NAME_BYTES
+    from distillhub.limits import MAX_INNER_LR, MAX_K, MAX_NAME_BYTES
 
     def bad(field: str, want: str, got: Any) -> InvalidDatasetError:
         shown = repr(got) if isinstance(got, (int, float, str)) and len(repr(got)) < 60 else type(got).__name__
@@ -153,8 +154,9 @@ def _check_fields(meta: dict[str, Any], source: str) -> None:
     if not (_is_int(level) and 0 <= level <= 4):
         raise bad("encoder.level", "an integer from 0 (full distillation) to 4 (alpha_a's layers [0, 4) frozen)", level)
     opt = meta["inner_optimizer"]
-    if not _is_number(opt["lr"]):
-        raise bad("inner_optimizer.lr", "a finite number", opt["lr"])
+    if not (_is_number(opt["lr"]) and 0 < opt["lr"] <= MAX_INNER_LR):
+        raise bad("inner_optimizer.lr", f"a finite number in (0, {MAX_INNER_LR:g}] (the learned inner learning rate)",
+                  opt["lr"])
     for key, want in (("name", "sgd"), ("steps", 1), ("loss", "mse"), ("momentum", 0.0)):
         if key in opt and not (opt[key] == want and type(opt[key]) is not bool):
             raise InvalidDatasetError(
@@ -176,17 +178,37 @@ def _check_fields(meta: dict[str, Any], source: str) -> None:
                 raise bad(f"results[{i}].{key}", "an integer", r[key])
 
 
+def _card_error(message: str) -> InvalidDatasetError:
+    return InvalidDatasetError(message, field="<front matter>")
+
+
+def read_card_text(path: str | os.PathLike, *, source: str | None = None) -> str:
+    """The text of the card file ``path``, read within the bounds of :mod:`distillhub.safeload` (a regular
+    UTF-8 file of at most :data:`~distillhub.limits.MAX_TEXT_BYTES`; a FIFO or a device is refused unread)."""
+    from distillhub.safeload import read_text
+
+    return read_text(path, what=source or str(path), kind="dataset card",
+                     error=lambda m: InvalidDatasetError(m, field="README.md"))
+
+
 def parse_card(text: str, *, source: str = "card", validate: bool = True) -> Card:
-    """Split ``---`` front matter from the Markdown body and parse it."""
+    """Split ``---`` front matter from the Markdown body and parse it, within the size, depth and value
+    bounds of :func:`distillhub.safeload.load_yaml` (a card larger than 1 MiB is refused unparsed)."""
+    from distillhub.limits import MAX_TEXT_BYTES, format_bytes
+    from distillhub.safeload import load_yaml
+
+    if not isinstance(text, str):
+        raise _card_error(f"{source}: expected the card's text, got {type(text).__name__}")
+    if len(text) > MAX_TEXT_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_TEXT_BYTES:
+        raise _card_error(f"{source} is larger than any dataset card (at most {format_bytes(MAX_TEXT_BYTES)}): "
+                          "is it the right file?")
+    text = text.removeprefix("\ufeff")  # a byte-order mark some editors write
     if not text.startswith("---"):
         raise InvalidDatasetError(f"{source}: no YAML front matter (the card must start with `---`)", field="<front matter>")
     end = text.find("\n---", 3)
     if end < 0:
         raise InvalidDatasetError(f"{source}: front matter is not closed by a `---` line", field="<front matter>")
-    try:
-        meta = yaml.safe_load(text[3:end])
-    except yaml.YAMLError as exc:
-        raise InvalidDatasetError(f"{source}: front matter is not valid YAML ({exc.__class__.__name__})", field="<front matter>") from None
+    meta = load_yaml(text[3:end], where=f"{source}: front matter", kind="card's front matter", error=_card_error)
     body = text[end + 4 :].lstrip("\n")
     if validate:
         validate_card(meta, source=source)

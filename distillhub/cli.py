@@ -23,7 +23,7 @@ EPILOG = """examples:
   distillhub eval cartpole-2d-k3 --arch-grid L=0..5,h=32..256 --agents 20 --episodes 10
   distillhub import distiller_sd_2dcp_b3.pt -o datasets/rl2sl-cartpole-2d-k3
   distillhub table eval/table1.yaml
-  distillhub distill cartpole --dims 2 --k 3 --time-budget-s 1500 --out runs/cp2d
+  distillhub distill cartpole --dims 2 --k 3 --time-budget-s 1500 -o runs/cp2d
   distillhub distill atari --game pong --k 4 --encoder-level 4
   distillhub distill mujoco --env Reacher-v4 --k 64 --time-budget-s 2700
   distillhub rl cartpole --dims 2
@@ -33,7 +33,8 @@ EPILOG = """examples:
   distillhub distill cartpole --dims 2 --k 3 --seeds 0..4 --executor ray
   distillhub site -o site && distillhub site --serve
 
-Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
+Every command that writes takes -o/--output (a file, or a run folder for distill, rl, fidelity,
+import and site; --out and -O are the old spellings). Set DISTILLHUB_DEBUG=1 to see full tracebacks."""
 
 
 # in the order `distillhub --help` lists them
@@ -63,7 +64,7 @@ def _os_error(exc: OSError) -> str:
     distillhub's own paths come from."""
     what = exc.strerror or (str(exc).splitlines() or [exc.__class__.__name__])[0]
     paths = " -> ".join(str(p) for p in (exc.filename, exc.filename2) if p is not None)
-    hint = " (the dataset cache is DISTILLHUB_CACHE; outputs go where -o/--output/--out say)"
+    hint = " (the dataset cache is DISTILLHUB_CACHE; outputs go where -o/--output says)"
     return f"{paths}: {what}{hint}" if paths else f"{what}{hint}"
 
 
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     except DistillhubError as exc:
         if env(DEBUG):
             raise
-        print(f"distillhub {args.command}: error: {exc}", file=sys.stderr)
+        print(f"distillhub {args.command}: error: {one_line(str(exc))}", file=sys.stderr)  # one bounded line
         return 2
     except BrokenPipeError:  # `distillhub show NAME | head`: the reader left, which is no error
         devnull = os.open(os.devnull, os.O_WRONLY)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +19,16 @@ from safetensors import SafetensorError
 from safetensors.torch import save_file
 
 from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
-from distillhub.card import CARD_FORMAT, CITATION, Card, env_kwargs_text, parse_card, render_card, results_markdown
+from distillhub.card import (
+    CARD_FORMAT,
+    CITATION,
+    Card,
+    env_kwargs_text,
+    parse_card,
+    read_card_text,
+    render_card,
+    results_markdown,
+)
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
 from distillhub.tasks import Task, task_from_dict
@@ -65,9 +75,9 @@ class Dataset:
         tags: list[str] | None = None,
         extras: dict[str, torch.Tensor] | None = None,
     ) -> Dataset:
+        lr = torch.tensor(_inner_lr(inner_lr, f"dataset `{name}`: inner_lr"), dtype=torch.float32)
         x = x.detach().to("cpu", torch.float32).contiguous()
         y = y.detach().to("cpu", torch.float32).contiguous()
-        lr = torch.as_tensor(inner_lr).detach().to("cpu", torch.float32).reshape(())
         meta: dict[str, Any] = {
             "card_format": CARD_FORMAT,
             "name": name,
@@ -75,11 +85,12 @@ class Dataset:
             "license": license,
             "citation": CITATION,
             "description": description,
-            "tags": list(tags or [task.name]),
+            "tags": list(tags or dict.fromkeys([task.name, task.family])),  # `list --tag atari` finds it
             "task": task.to_dict(),
             "k": int(x.shape[0]),
             "k_min": task.k_min,
-            "learner": {"distribution": distribution, "spec": learner_spec or str(LearnerSpec())},
+            "learner": {"distribution": distribution,
+                        "spec": learner_spec or task.impl.learner_description or str(LearnerSpec())},
             "encoder": {"level": 0, "architecture": None},
             "inner_optimizer": {"name": "sgd", "steps": 1, "loss": "mse", "momentum": 0.0, "lr": float(lr)},
             "provenance": provenance,
@@ -158,6 +169,7 @@ class Dataset:
             )
         if self.inner_lr.dim() != 0:
             raise InvalidDatasetError(f"{where}: `inner_lr` must be a scalar, got shape {list(self.inner_lr.shape)}", field="inner_lr")
+        _inner_lr(self.inner_lr, f"{where}: tensor `inner_lr`")
         if self.card.meta.get("k") != self.k:
             raise InvalidDatasetError(f"{where}: card says k = {self.card.meta.get('k')} but `x` holds {self.k} instances", field="k")
         card_lr = self.card.meta["inner_optimizer"]["lr"]
@@ -180,10 +192,7 @@ class Dataset:
             problem = file_problem(p)
             if problem is not None:
                 raise InvalidDatasetError(f"{folder} is not a dataset folder: {p.name} {problem}", field=p.name)
-        try:
-            card = parse_card(card_path.read_text(encoding="utf-8"), source=str(card_path))
-        except UnicodeDecodeError:
-            raise InvalidDatasetError(f"{card_path}: not a UTF-8 text file", field=CARD_FILE) from None
+        card = parse_card(read_card_text(card_path), source=str(card_path))
         task = task_from_dict(card.meta["task"])
         from distillhub.limits import check_memory, format_bytes
 
@@ -210,9 +219,10 @@ class Dataset:
         return ds
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the folder atomically: both files land together or not at all."""
+        """Write the folder atomically: both files land together or not at all. ``path`` is a folder (made if need
+        be; its ``dataset.safetensors`` and ``README.md`` are replaced); anything else there is refused first."""
         self.validate()
-        folder = Path(path)
+        folder = _save_target(path)
         folder.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
         try:
@@ -282,6 +292,33 @@ class Dataset:
         return dataset_figure(self, max_instances=max_instances)
 
 
+def _check_declared_memory(path: Path, shapes: dict[str, list[int]]) -> None:
+    """Refuse a file whose tensors, as its header declares them, would not fit the memory limit while they
+    are loaded and checked (each float32 tensor, plus the same again for the checks' temporaries)."""
+    import math
+
+    from distillhub.limits import check_memory, format_bytes
+
+    if not shapes:
+        return
+    sizes = {key: 4 * math.prod(shape) for key, shape in shapes.items()}
+    key = max(sizes, key=lambda k: sizes[k])
+    check_memory(2 * sum(sizes.values()), f"loading {path} (its tensor `{key}` of shape {shapes[key]} is "
+                 f"{format_bytes(sizes[key])})", fix="no distilled dataset is that large; raise --memory-limit "
+                 "if this one really is")
+
+
+def _inner_lr(value: Any, what: str) -> float:
+    """``value`` as an inner learning rate (:func:`distillhub.limits.check_inner_lr`), or the dataset error."""
+    from distillhub.errors import InvalidArgumentError
+    from distillhub.limits import check_inner_lr
+
+    try:
+        return check_inner_lr(value.detach() if isinstance(value, torch.Tensor) else value, what)
+    except InvalidArgumentError as exc:
+        raise InvalidDatasetError(str(exc), field="inner_lr") from None
+
+
 def _load_tensors(path: Path, meta: dict[str, Any], task: Task) -> dict[str, torch.Tensor]:
     """The tensors of a safetensors file, after checking what its header declares (each dtype float32,
     ``x`` of ``[k, *obs]`` with the card's k and the task's observation shape) before reading any."""
@@ -302,6 +339,7 @@ def _load_tensors(path: Path, meta: dict[str, Any], task: Task) -> dict[str, tor
                 if shape[:1] != [meta["k"]]:
                     raise InvalidDatasetError(f"{path}: card says k = {meta['k']} but `x` holds "
                                               f"{shape[0] if shape else 0} instances", field="k")
+            _check_declared_memory(path, {key: list(sl.get_shape()) for key, sl in declared.items()})
             return {key: f.get_tensor(key) for key in declared}
     except InvalidDatasetError:
         raise
@@ -325,7 +363,72 @@ def _check_card_against_task(ds: Dataset, where: str) -> None:
     if "y_logstd" in ds.extras and task.action_space != "continuous":
         raise InvalidDatasetError(f"{where}: tensor `y_logstd` is a log-std label for continuous actions, but "
                                   f"{task.label} has {task.n_actions} discrete actions", field="y_logstd")
+    space = card_task.get("action_space") or {}
+    if space.get("type", task.action_space) != task.action_space:
+        raise InvalidDatasetError(f"{where}: card says task.action_space.type {space.get('type')!r} but {task.label} "
+                                  f"has {task.action_space} actions", field="task.action_space.type")
+    size = space.get("n") if task.action_space == "discrete" else (space.get("shape") or [None])[0]
+    if size is not None and size != task.n_actions:
+        raise InvalidDatasetError(f"{where}: card says {size} actions but {task.label} has {task.n_actions}",
+                                  field="task.action_space")
+    for key, value in (card_task.get("env_kwargs") or {}).items():  # a family may add defaults, never drop one
+        if key not in task.env_kwargs or _plain_data(task.env_kwargs[key]) != _plain_data(value):
+            have = f"`{key}` = {task.env_kwargs[key]!r}" if key in task.env_kwargs else f"no `{key}`"
+            raise InvalidDatasetError(
+                f"{where}: card field `task.env_kwargs.{key}` is {str(value)[:60]!r}, but {task.label} as distillhub "
+                f"builds it has {have}: the evaluator would not run the environment the card describes",
+                field=f"task.env_kwargs.{key}")
+    _check_learner(meta.get("learner") or {}, task, where)
     task.impl.check_extras(ds, where)  # encoder layers, observation statistics
+
+
+_SPEC_LIKE = re.compile(r"^\s*[A-Za-z_]+\s*\(")  # `mlp(...)`: a spec string, not a description such as `nature-cnn (alpha_a)`
+
+
+def _check_learner(learner: dict[str, Any], task: Task, where: str) -> None:
+    """The card's learner distribution is one distillhub can sample (a registered name, ``space:...``, a spec
+    string, or the family's own label such as ``alpha_a``), and a spec string in it or in ``learner.spec`` is a
+    learner of the task's architecture (an MLP for vector observations, the Nature CNN for Atari frames)."""
+    from distillhub.errors import InvalidSpecError
+    from distillhub.learners.distributions import DISTRIBUTIONS
+
+    own = task.impl.legacy_card()
+    arch = task.impl.learner_arch
+
+    def check_spec(text: str, field: str) -> None:
+        try:
+            spec = LearnerSpec.parse(text)
+        except InvalidSpecError as exc:
+            raise InvalidDatasetError(f"{where}: card field `{field}`: {exc}", field=field) from None
+        if spec.family != arch:
+            raise InvalidDatasetError(f"{where}: card field `{field}` is a {spec.family} learner ({text}), but "
+                                      f"{task.label}'s learners are {arch}", field=field)
+
+    spec = learner.get("spec")
+    if spec is not None and not isinstance(spec, str):
+        raise InvalidDatasetError(f"{where}: card field `learner.spec` must be a learner spec or a description, got "
+                                  f"{type(spec).__name__}", field="learner.spec")
+    if spec and _SPEC_LIKE.match(spec):
+        check_spec(spec, "learner.spec")
+    dist = learner.get("distribution")
+    if dist in DISTRIBUTIONS or dist == own.get("distribution") or str(dist).startswith("space:"):
+        return
+    if isinstance(dist, str) and _SPEC_LIKE.match(dist):
+        check_spec(dist, "learner.distribution")
+        return
+    known = ", ".join([*DISTRIBUTIONS, *([own["distribution"]] if own.get("distribution") else [])])
+    raise InvalidDatasetError(f"{where}: card field `learner.distribution` is {str(dist)[:60]!r}, which distillhub "
+                              f"cannot sample: use one of {known}, space:NAME or a learner spec such as "
+                              "mlp(L=2,h=64)", field="learner.distribution")
+
+
+def _plain_data(v: Any) -> Any:
+    """``v`` with tuples as lists, to compare what YAML read with what a family built."""
+    if isinstance(v, (list, tuple)):
+        return [_plain_data(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain_data(x) for k, x in v.items()}
+    return v
 
 
 def _plain(v: Any) -> Any:
@@ -367,3 +470,33 @@ def default_body(ds: Dataset) -> str:
         "## Citation\n\n"
         f"```bibtex\n{m['citation']}\n```\n"
     )
+
+
+def _save_target(path: Any) -> Path:
+    """The folder :meth:`Dataset.save` may write, or one line saying why not: a path of another type, a file, a
+    device or a FIFO where the folder belongs, or a parent that is not a folder."""
+    import stat
+
+    from distillhub.errors import DistillhubTypeError, OutputPathError
+
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise DistillhubTypeError(f"Dataset.save takes a folder path (str or os.PathLike), got {type(path).__name__}",
+                                  argument="path")
+    folder = Path(path)
+    if not str(path).strip():
+        raise OutputPathError("Dataset.save needs a folder path, got an empty string", path=str(path))
+    try:
+        st = folder.stat()
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise OutputPathError(f"cannot save the dataset to {folder}: {exc.strerror or exc}", path=str(folder)) from None
+    if st is not None and not stat.S_ISDIR(st.st_mode):
+        kind = ("a character device" if stat.S_ISCHR(st.st_mode) else "a block device" if stat.S_ISBLK(st.st_mode)
+                else "a FIFO" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else "a file")
+        raise OutputPathError(f"cannot save the dataset to {folder}: it is {kind}; a dataset is a folder "
+                              f"(name a new one, e.g. {folder.with_suffix('')}-dataset/)", path=str(folder))
+    parent = next((q for q in folder.absolute().parents if q.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise OutputPathError(f"cannot save the dataset to {folder}: {parent} is a file, not a folder", path=str(folder))
+    return folder

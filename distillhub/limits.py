@@ -26,8 +26,9 @@ from distillhub.constants import MEMORY_LIMIT, env
 from distillhub.errors import InvalidArgumentError, MemoryLimitError
 
 __all__ = [
-    "MAX_GRID_VALUES", "MAX_K", "MAX_NAME_BYTES", "check_count", "check_device", "check_memory", "check_name",
-    "check_seed", "format_bytes", "memory_limit", "memory_limit_of", "parse_size",
+    "MAX_DEPTH", "MAX_GRID_VALUES", "MAX_INDEX_CARDS", "MAX_INNER_LR", "MAX_K", "MAX_NAME_BYTES", "MAX_NODES",
+    "MAX_TEXT_BYTES", "check_count", "check_device", "check_inner_lr", "check_memory", "check_name", "check_seed",
+    "format_bytes", "memory_limit", "memory_limit_of", "parse_size",
 ]
 
 MAX_K = 65_536
@@ -39,6 +40,24 @@ MAX_GRID_VALUES = 1024
 
 MAX_NAME_BYTES = 255
 """Longest file or folder name most file systems store (ext4, XFS, APFS, NTFS)."""
+
+MAX_TEXT_BYTES = 1 << 20
+"""Largest YAML or JSON text distillhub parses (a card, an index card, a search space, an experiment
+definition): the largest card shipped is a few KB; a 20 MB front matter would take a YAML parser 40 s."""
+
+MAX_DEPTH = 64
+"""Deepest nesting of mappings and lists a parsed text may have (a card nests 4 levels; 20,000 would
+exhaust Python's stack)."""
+
+MAX_NODES = 200_000
+"""Most values (scalars, mappings, lists, with YAML aliases expanded) a parsed text may hold."""
+
+MAX_INDEX_CARDS = 10_000
+"""Most cards an index folder may hold (the project's has a few dozen)."""
+
+MAX_INNER_LR = 1e4
+"""Largest inner learning rate a dataset may carry. PPMO keeps it at least 1e-6 and the published datasets'
+are 0.1 to 20; a step of 10^4 on the MSE already throws a learner's weights far outside any useful range."""
 
 ENV_VAR = MEMORY_LIMIT
 _LIMIT: ContextVar[int | None] = ContextVar("distillhub_memory_limit", default=None)
@@ -165,6 +184,30 @@ def check_device(device: Any):
             raise InvalidArgumentError(f"device `{device}`: this machine has {torch.cuda.device_count()} CUDA "
                                        f"device(s), cuda:0 to cuda:{torch.cuda.device_count() - 1}", argument="device")
     return dev
+
+
+def check_inner_lr(value: Any, what: str = "inner lr") -> float:
+    """A dataset's inner learning rate as a float: a real number (not a bool, not a string), finite, > 0 and at
+    most :data:`MAX_INNER_LR`; one-element tensors and arrays are read as their value."""
+    if hasattr(value, "numel") and hasattr(value, "dtype"):  # a torch tensor
+        import torch
+
+        if value.numel() != 1 or value.dtype == torch.bool or value.is_complex():
+            shown = f"a {value.dtype} tensor of shape {list(value.shape)}"
+            raise InvalidArgumentError(f"{what} must be one real number, got {shown}", argument=what)
+        value = value.item()
+    elif hasattr(value, "item") and hasattr(value, "dtype") and getattr(value, "size", 1) == 1:  # numpy
+        if str(value.dtype) == "bool":
+            raise InvalidArgumentError(f"{what} must be a number, got a boolean", argument=what)
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidArgumentError(f"{what} must be a number, got {type(value).__name__} {str(value)[:40]!r}",
+                                   argument=what)
+    lr = float(value)
+    if not math.isfinite(lr) or not 0 < lr <= MAX_INNER_LR:
+        raise InvalidArgumentError(f"{what} must be a finite number in (0, {MAX_INNER_LR:g}], got {lr!r}: one SGD step "
+                                   "of that size cannot train a learner", argument=what)
+    return lr
 
 
 def check_name(name: str, what: str) -> str:

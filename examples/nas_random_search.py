@@ -33,11 +33,18 @@ def build(in_dim: int, out_dim: int, depth: int, width: int, act: str, rng: torc
     return nn.Sequential(*layers, out)
 
 
+def positive(text: str) -> int:
+    value = int(text) if text.strip().lstrip("+").isdigit() else 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dataset", default="cartpole-2d-k3")
-    ap.add_argument("--candidates", type=int, default=24)
-    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--candidates", type=positive, default=24)
+    ap.add_argument("--episodes", type=positive, default=20)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
@@ -48,6 +55,8 @@ def main() -> None:
     models = [build(ds.task.obs_dim, ds.task.n_actions, L, h, act, rng) for L, h, act in archs]
     trained = dh.train(models, ds)
     names = [f"L={L} h={h} {act}" for L, h, act in archs]
+    # dh.score warms the environment up first, so `seconds` is each model's own (the first is not charged for
+    # the imports and the first environment)
     table = dh.score(trained, ds, episodes=args.episodes, seed=args.seed, names=names)
     table = table.sort_values("mean", ascending=False).reset_index(drop=True)
     print(f"{len(models)} architectures trained one step on {ds.name} and scored over {args.episodes} episodes each:")

@@ -33,7 +33,8 @@ except ImportError:  # run from the project root as a package
 IDP = "inverteddoublependulum-k64"  # bundled MuJoCo dataset: obs_norm, warmup_steps and env mean something
 # every setting but the Atari ones away from its default (max_envs only chunks discrete-action cells: see CHUNKS)
 MUJOCO = EvalOptions(n_learners=3, n_episodes=2, seed=5, device="cpu:0", max_envs=19_999, max_steps=7,
-                     obs_norm="warmup", warmup_steps=50, env="InvertedDoublePendulum-v4", random_agent=True)
+                     obs_norm="warmup", warmup_steps=50, env="InvertedDoublePendulum-v4", protocol="v1",
+                     random_agent=True)
 # 3 episodes at a time: one learner per chunk, so the episodes draw other random numbers than all four at once
 CHUNKS = EvalOptions(n_learners=4, n_episodes=3, seed=1, max_envs=3)
 IDP_MAX_REWARD_PER_STEP = 10.0  # alive bonus 10 minus penalties

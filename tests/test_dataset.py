@@ -402,3 +402,20 @@ def test_corrupt_pt_rejected_as_invalid(tmp_path, kind):
     path.write_bytes(_CORRUPT[kind])
     with pytest.raises(InvalidDatasetError):
         import_legacy(path)
+
+
+def test_save_refuses_what_is_not_a_folder_with_distillhubs_own_errors(tmp_path):
+    """Dataset.save of a non-path, a file, a device or an empty name: one line, a distillhub exception that is also
+    the matching built-in (TypeError, OSError), and nothing written."""
+    from distillhub.api import load
+    from distillhub.errors import DistillhubError
+
+    ds = load("cartpole-1d-k2")
+    (tmp_path / "file.txt").write_text("keep me")
+    for bad, builtin in ((3, TypeError), (None, TypeError), ("", OSError), (tmp_path / "file.txt", OSError),
+                         ("/dev/null", OSError), (tmp_path / "file.txt" / "sub", OSError)):
+        with pytest.raises(DistillhubError) as info:
+            ds.save(bad)
+        assert isinstance(info.value, builtin) and "\n" not in str(info.value)
+    assert (tmp_path / "file.txt").read_text() == "keep me"
+    assert ds.save(tmp_path / "ok").is_dir()

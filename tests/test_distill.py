@@ -185,3 +185,21 @@ def test_labels_may_start_at_zero_and_the_draws_after_them_stay_put(tmp_path):
     assert torch.equal(normal.data.x.detach(), zeros.data.x.detach()) and torch.equal(normal.g.get_state(), zeros.g.get_state())
     with pytest.raises(DistillhubError, match="--y-init must be"):
         PPMORun(PPMOSettings(**{**s.__dict__, "y_init": "ones"}), tmp_path / "bad")
+
+
+def test_run_json_names_only_the_family_settings_and_every_session_is_recorded(tmp_path):
+    """run.json's settings leave out what cart-pole ignores (no Atari `game`, no MuJoCo `env`), and
+    sessions.json records the code version at the start and at each --resume (issue 33)."""
+    import json
+
+    out = tmp_path / "run"
+    _cli("distill", "cartpole", *TINY, "--meta-epochs", "2", "--out", str(out), "--no-progress")
+    _cli("distill", "cartpole", *TINY, "--meta-epochs", "4", "--out", str(out), "--resume", "--no-progress")
+    summary = json.loads((out / "run.json").read_text())
+    settings = summary["settings"]
+    assert settings["family"] == "cartpole" and settings["dims"] == 1
+    assert not {"game", "env", "encoder_level"} & set(settings)
+    sessions = json.loads((out / "sessions.json").read_text())
+    assert [s["event"] for s in sessions] == ["start", "resume"] and sessions[1]["epoch"] == 2
+    assert all(s["code_version"].startswith(summary["code_version"].split()[0]) for s in sessions)
+    assert summary["sessions"] == sessions

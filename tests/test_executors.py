@@ -310,7 +310,7 @@ def test_a_table_1_cell_through_ray_equals_the_local_cell_bit_for_bit(cartpole, 
     local = evaluate(cartpole, "lambda", **kwargs)
     remote = evaluate(cartpole, "lambda", **kwargs, executor=ray_cluster)
     np.testing.assert_array_equal(remote.scores, local.scores)
-    assert remote.note == local.note == "4 chunks of 25 learners"
+    assert remote.note == local.note == "protocol v2: 4 chunks of 25 learners"
 
 
 def test_a_table_through_ray_equals_the_local_table(cartpole, ray_cluster):
@@ -434,3 +434,30 @@ def test_bad_scale_out_flags_get_one_line_and_exit_code_2(argv, message, tmp_pat
                    *([str(tmp_path / "run")] if argv[0] != "eval" else []), check=False)
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert len(proc.stderr.strip().splitlines()) == 1 and message in proc.stderr, proc.stderr
+
+
+# ------------------------------------------------------------------------------------------ protocol v2
+def test_protocol_v2_cuts_a_cell_into_fixed_chunks_that_give_the_same_bits_on_any_worker_count(cartpole):
+    """Issue 38: a 60-learner cell is 3 chunks (25, 25 and 10 learners) whatever runs it; in process, on one local
+    worker and on two, the scores are the same bits; a cell of at most 25 learners is what it was under v1."""
+    kwargs = {"n_learners": 60, "n_episodes": 3, "seed": 4}
+    here = evaluate(cartpole, "lambda", **kwargs)
+    one = evaluate(cartpole, "lambda", **kwargs, executor=LocalExecutor(processes=1))
+    two = evaluate(cartpole, "lambda", **kwargs, executor=LocalExecutor(processes=2))
+    assert "3 chunks of 25 learners" in here.note and here.note == one.note == two.note
+    np.testing.assert_array_equal(here.scores, one.scores)
+    np.testing.assert_array_equal(here.scores, two.scores)
+    v1 = evaluate(cartpole, "lambda", **kwargs, protocol="v1")  # one chunk of 60: its episodes draw other numbers
+    assert "chunks" not in v1.note
+    assert not np.array_equal(v1.scores, here.scores)
+    small = {"n_learners": 25, "n_episodes": 3, "seed": 4}
+    np.testing.assert_array_equal(evaluate(cartpole, "lambda", **small).scores,
+                                  evaluate(cartpole, "lambda", **small, protocol="v1").scores)
+    with pytest.raises(DistillhubError, match="--protocol must be one of v2, v1"):
+        evaluate(cartpole, "lambda", **small, protocol="v3")
+
+
+def test_protocol_v2_cell_through_ray_equals_the_cell_in_process(cartpole, ray_cluster):
+    kwargs = {"n_learners": 60, "n_episodes": 3, "seed": 4}
+    np.testing.assert_array_equal(evaluate(cartpole, "lambda", **kwargs, executor=ray_cluster).scores,
+                                  evaluate(cartpole, "lambda", **kwargs).scores)

@@ -270,7 +270,7 @@ TOY_TASK = Task(name="toy-no-rl", env_id="ToyNoRL-v0", obs_shape=(3,), n_actions
 
 @pytest.fixture
 def no_trainer_family():
-    from distillhub import families as registry
+    from distillhub import tasks as registry
 
     register_family(_NoTrainer)
     try:
@@ -461,7 +461,7 @@ def test_run_fidelity_tiny_and_deterministic(tmp_path):
     res = run_fidelity("cartpole-2d-k3", ppo=TINY, **TINY_STUDY)
     assert len(res.archs) == 5 and {"one_step", "random_data", "n_params", "flops", "synflow", "gt_mean", "gt_seed0",
                                     "gt_seed1"} <= set(res.archs.columns)
-    assert set(res.metrics["metric"]) == set(METRICS) and res.metrics["key"].nunique() == 6
+    assert set(res.metrics["metric"]) == set(METRICS) and res.metrics["key"].nunique() == 11  # 10 proxies + ceiling
     table = res.table()
     assert table.index[0] == "one-step score" and "Spearman rho" in table.columns
     assert "Spearman rho" in res.summary()
@@ -469,13 +469,15 @@ def test_run_fidelity_tiny_and_deterministic(tmp_path):
     assert again.metrics.drop(columns="seconds").equals(res.metrics.drop(columns="seconds"))
     assert again.archs.equals(res.archs)
     paths = res.write(tmp_path)
-    assert sorted(p.name for p in paths) == ["fidelity-archs.csv", "fidelity.csv", "fidelity.json", "fidelity.md",
-                                             "fidelity.png"]
+    assert sorted(p.name for p in paths) == ["fidelity-archs.csv", "fidelity-settings.json", "fidelity.csv",
+                                             "fidelity.json", "fidelity.md", "fidelity.png"]
     assert "## Where the one-step score mis-ranks" in (tmp_path / "fidelity.md").read_text()
     groups = res.groups()
     assert set(groups["field"]) <= {"L", "h", "act", "init", "out_gain"} and groups.groupby("field")["n"].sum().le(5).all()
-    saved = json.loads((tmp_path / "fidelity.json").read_text())
+    saved = json.loads((tmp_path / "fidelity-settings.json").read_text())
     assert saved["settings"]["n_archs"] == 5 and saved["settings"]["ppo"]["n_envs"] == 2
+    rows = json.loads((tmp_path / "fidelity.json").read_text())  # the shape `distillhub table` writes: the rows
+    assert isinstance(rows, list) and {"dataset", "proxy", "metric", "value"} <= set(rows[0])
     from distillhub.plots import figure_pixels
 
     assert figure_pixels(res.figure()) == (800, 520)
@@ -500,7 +502,8 @@ def test_cli_fidelity_tiny(tmp_path, capsys):
     out = capsys.readouterr()
     assert "Spearman rho" in out.out and "noise ceiling" in out.out
     assert {p.name for p in (tmp_path / "out").iterdir()} == {"fidelity.md", "fidelity.csv", "fidelity.json",
-                                                              "fidelity-archs.csv", "fidelity.png"}
+                                                              "fidelity-archs.csv", "fidelity-settings.json",
+                                                              "fidelity.png"}
 
 
 @pytest.mark.parametrize("args, match", [
@@ -550,7 +553,8 @@ def test_table_fidelity_kind(tmp_path, capsys):
     path.write_text(yaml.safe_dump(exp))
     assert main(["table", str(path), "--results-dir", str(tmp_path / "res"), "--no-progress"]) == 0
     names = {p.name for p in (tmp_path / "res").iterdir()}
-    assert {"fid.md", "fid.csv", "fid.json", "fid-archs.csv", "fid.png"} <= names
+    assert {"fid.md", "fid.csv", "fid.json", "fid-archs.csv", "fid-settings.json", "fid.png"} <= names
+    assert isinstance(json.loads((tmp_path / "res" / "fid.json").read_text()), list)
     assert "Spearman rho" in (tmp_path / "res" / "fid.md").read_text()
     assert "## Where the one-step score mis-ranks" in (tmp_path / "res" / "fid.md").read_text()
     (tmp_path / "res" / "fid.png").unlink()

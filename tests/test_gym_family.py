@@ -145,7 +145,7 @@ def test_a_registered_family_is_asked_before_the_generic_one():
         with pytest.raises(DistillhubError, match="already registered"):
             register_family(type("Other", (TaskFamily,), {"name": "toy"}))
     finally:
-        from distillhub import families as registry
+        from distillhub import tasks as registry
 
         registry._REGISTRY.pop("toy")
 

@@ -248,7 +248,7 @@ CLI = {
     "output-a-folder": (["eval", "cartpole-2d-k3", *FAST, "--output", "{d}"], {}, "is a folder"),
     "output-under-a-file": (["eval", "cartpole-2d-k3", *FAST, "--output", "{d}/a-file/out.txt"], {}, "a-file"),
     "output-read-only": (["eval", "cartpole-2d-k3", *FAST, "--output", "/sys/distillhub-test.txt"], {}, "--output"),
-    "output-full-device": (["eval", "cartpole-2d-k3", *FAST, "--output", "/dev/full"], {}, "No space left"),
+    "output-full-device": (["eval", "cartpole-2d-k3", *FAST, "--output", "/dev/full"], {}, "character device"),
     "table-output-a-folder": (["table", "{d}/table-valid.yaml", "--output", "{d}"], {}, "is a folder"),
     # item 8: option values
     "seed-negative": (["eval", "cartpole-2d-k3", "--seed", "-1", *FAST], {}, "--seed"),
@@ -264,7 +264,7 @@ CLI = {
     "eval-path-long": (["eval", "./" + LONG + "/x.pt", *FAST], {}, "255"),
     "import-out-long": (["import", "{d}/good.pt", "-o", "{d}/" + LONG], {}, "255"),
     "import-name-long": (["import", "{d}/good.pt", "--name", LONG], {}, "255"),
-    "pull-name-long": (["pull", LONG], {}, "unknown dataset"),
+    "pull-name-long": (["pull", LONG], {}, "255"),
     # item 8: card fields of the wrong type, through eval, push and table
     "eval-card-action-space-list": (["eval", "{d}/card-action-space-list", *FAST], {}, "task.action_space"),
     "eval-card-env-kwargs-list": (["eval", "{d}/card-env-kwargs-list", *FAST], {}, "task.env_kwargs"),
@@ -452,9 +452,14 @@ def test_limits_parse_and_scope(monkeypatch):
 
 # ------------------------------------------------------------------------------------------ item 7
 def _extreme_dataset(lr=1e30) -> Dataset:
+    """Values no dataset file may hold since issue 37 (an inner lr above 1e4 is refused when a dataset is made or
+    loaded), set on a dataset after it was made: what the evaluator does with learners that diverge anyway."""
     g = torch.Generator().manual_seed(0)
-    return Dataset.from_tensors(torch.randn(3, 8, generator=g) * 1e10, torch.randn(3, 4, generator=g) * 1e10, lr,
-                                cartpole_task(2), name="test/extreme", provenance={"kind": "test"})
+    ds = Dataset.from_tensors(torch.randn(3, 8, generator=g) * 1e10, torch.randn(3, 4, generator=g) * 1e10, 1.0,
+                              cartpole_task(2), name="test/extreme", provenance={"kind": "test"})
+    ds.inner_lr = torch.tensor(float(lr))
+    ds.card.meta["inner_optimizer"]["lr"] = float(lr)
+    return ds
 
 
 def test_learners_trained_to_nan_get_no_score():

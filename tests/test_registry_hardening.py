@@ -117,7 +117,7 @@ IMPORT_TARGETS = {
     "force-readme-is-a-folder": (lambda d: (d.mkdir(), (d / "README.md").mkdir()), "proj", ["--force"],
                                  "README.md is a folder"),
     "onto-a-file": (lambda d: d.write_text("precious"), "proj", [], "is a file, not a folder"),
-    "under-a-file": (lambda d: d.write_text("precious"), "proj/sub", [], "is not a folder"),
+    "under-a-file": (lambda d: d.write_text("precious"), "proj/sub", [], "is a file, not a folder"),
 }
 
 
@@ -373,7 +373,7 @@ def test_special_files_as_inputs_and_cache_entries_are_named(www, tmp_path, monk
 BOGUS_VERSIONS = {
     ("show", "cartpole-2d-k3@bogus"): "distillhub/cartpole-2d-k3 has version 1.0.0 in the index, not `bogus`",
     ("show", "rl2sl/cartpole-3d-k4@9.9.9"): "not `9.9.9`",
-    ("show", "centipede-k10@"): None,  # an empty pin is no pin: the card is shown
+    ("show", "centipede-k10@"): "empty version after `@`",  # refused since issue 37: it names no version
     ("verify", "cartpole-1d-k2@bogus"): "has version 1.0.0 in the index, not `bogus`",
     ("verify", "rl2sl/cartpole-3d-k4@bogus"): "not `bogus`",
     ("rm", "rl2sl/cartpole-3d-k4@bogus"): "not cached",

@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from distillhub.commands.base import Command, Parser, add_memory_arg, positive
+from distillhub.commands.base import Command, Parser, add_memory_arg, add_out_folder_arg, check_output_folder, positive
 
 
 def _import_args(i: Parser) -> None:
     i.add_argument("path", metavar="PATH")
-    i.add_argument("-o", "--out", metavar="OUT", help="output folder (default: ./<name>)")
+    add_out_folder_arg(i, "output folder (default: ./<name>)", metavar="OUT")
     i.add_argument("--task", help="task, e.g. cartpole-3d (default: inferred from the tensor shapes)")
     i.add_argument("--k", type=positive, help="expected number of instances (checked against the file)")
     i.add_argument("--name", help="dataset name in the card")
@@ -23,17 +23,23 @@ def _import_args(i: Parser) -> None:
 
 
 def run_import(args: argparse.Namespace) -> int:
+    from distillhub.api import import_legacy  # its arguments checked (types, names without control characters)
+    from distillhub.errors import one_line, strip_control
     from distillhub.limits import check_name
-    from distillhub.registry.legacy import import_legacy, save_imported
+    from distillhub.registry.legacy import save_imported
 
-    for value, what in ((args.name, "--name"), (args.out, "-o/--out")):
+    for value, what in ((args.name, "--name"), (args.out, "-o/--output")):
         if value is not None:
             check_name(value, what)
+    inputs = [p for p in (args.path, args.encoder) if p]
+    check_output_folder(args.out, inputs=inputs, writes=("dataset.safetensors", "README.md"))
     ds = import_legacy(args.path, task=args.task, k=args.k, name=args.name, source_url=args.source_url,
                        encoder=args.encoder)
-    out = Path(args.out) if args.out else Path(ds.name.replace("/", "-"))
+    out = Path(args.out) if args.out else Path(strip_control(ds.name).replace("/", "-"))
+    check_output_folder(out, inputs=inputs, writes=("dataset.safetensors", "README.md"))
     save_imported(ds, out, force=args.force)
-    print(f"imported {args.path} -> {out} ({ds.name}: {ds.task.name}, k = {ds.k}, inner lr {float(ds.inner_lr):.4g})")
+    print(one_line(f"imported {args.path} -> {out} ({ds.name}: {ds.task.name}, k = {ds.k}, "
+                   f"inner lr {float(ds.inner_lr):.4g})"))
     return 0
 
 

@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from distillhub.commands.base import Command, Parser, positive
+from distillhub.commands.base import Command, Parser, add_memory_arg, positive
 from distillhub.errors import InvalidSpecError
 from distillhub.registry.index import NAMESPACES
 
@@ -81,12 +81,18 @@ def _show_args(sh: Parser) -> None:
                     help="draw the instances and their labels to a PNG instead of printing the card (NAME may also "
                     "be a dataset folder; a registered name is pulled first)")
     sh.add_argument("-o", "--output", metavar="FILE.png", help="with --plot: the PNG to write (default: ./NAME.png)")
+    add_memory_arg(sh)
 
 
 def run_show(args: argparse.Namespace) -> int:
     if args.plot or args.output:
         if not args.plot:
             raise InvalidSpecError("-o/--output names the --plot picture: add --plot")
+        if args.json:  # one or the other: --plot prints no card, so --json would be ignored
+            raise InvalidSpecError("--json prints the card's metadata and --plot draws the dataset instead: drop one")
+        from distillhub.commands.base import check_output_file
+
+        check_output_file(args.output, inputs=[args.name])
         path, (w, h), ds = _write_dataset_plot(args.name, args.output)
         print(f"wrote {path} ({w} x {h} px): {ds.name}, sha256 {ds.card.meta.get('sha256', '')[:16]}…")
         return 0
@@ -100,6 +106,10 @@ def run_show(args: argparse.Namespace) -> int:
         print(json.dumps({**info["meta"], "cached_path": info["cached_path"]}, indent=2, default=str))
     else:
         print(card_summary(info["meta"], info["body"], cached_path=info["cached_path"]))
+        if isinstance(info["meta"].get("fidelity"), dict):  # how far to trust the one-step score for NAS
+            from distillhub.fidelity.study import format_card_block
+
+            print(format_card_block(info["meta"]["fidelity"]))
     return 0
 
 
@@ -108,6 +118,7 @@ def _pull_args(pl: Parser) -> None:
     pl.add_argument("--mirror", metavar="DIR", help="local folder mirroring upstream URLs (or DISTILLHUB_MIRROR)")
     pl.add_argument("--force", action="store_true", help="download again even if cached")
     pl.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_memory_arg(pl)
 
 
 def run_pull(args: argparse.Namespace) -> int:
@@ -133,8 +144,8 @@ def run_verify(args: argparse.Namespace) -> int:
         print("nothing cached")
         return 0
     for r in df.itertuples():
-        status = "ok" if r.ok else f"BROKEN: {r.actual}" if r.expected is None else \
-            f"MISMATCH: expected {r.expected}, got {r.actual}"
+        status = "ok" if r.ok else f"BROKEN: {r.actual}" if not isinstance(r.expected, str) else \
+            f"MISMATCH: expected {r.expected}, got {r.actual}"  # pandas reads a missing pin as NaN
         print(f"{r.name}@{r.revision}: {status}")
     return 0 if bool(df["ok"].all()) else 1
 
@@ -221,5 +232,7 @@ def _write_dataset_plot(ref: str | os.PathLike, output: str | os.PathLike | None
         check_png_path(output)  # before anything is pulled or drawn
     ds = load_dataset(ref)
     fig = dataset_figure(ds, max_instances=max_instances)
-    path = save_figure(fig, output if output is not None else f"{ds.name.replace('/', '-')}.png")
+    from distillhub.errors import strip_control
+
+    path = save_figure(fig, output if output is not None else f"{strip_control(ds.name).replace('/', '-')}.png")
     return path, figure_pixels(fig), ds

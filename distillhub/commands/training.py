@@ -6,7 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from distillhub.commands.base import Command, Parser, add_executor_args, executor_from
+from distillhub.commands.base import (
+    Command,
+    Parser,
+    add_executor_args,
+    add_out_folder_arg,
+    check_output_folder,
+    executor_from,
+)
+from distillhub.errors import one_line
 
 # family -> (what it is, an example command), for the built-in families' --help; any other registered
 # family (the generic gymnasium one, a plug-in's) is described by its own `summary`
@@ -33,7 +41,7 @@ def _add_families(p: Parser, settings: type, *, help_fmt: str, desc_fmt: str, ou
         description = desc_fmt.format(what=what, example=example)
         f = subparsers.add_parser(fam.name, help=help_fmt.format(what=what),
                                   description=description if example else description.partition(" Example:")[0])
-        f.add_argument("--out", help=f"run folder (default: {out_default})")
+        add_out_folder_arg(f, f"run folder (default: {out_default})", metavar="OUT")
         f.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
         f.add_argument("--no-progress", action="store_true", help="hide the progress bar")
         add_settings_arguments(f, settings, family=fam.name)
@@ -61,23 +69,49 @@ def _rl_args(r: Parser) -> None:
     _add_families(r, PPOSettings, help_fmt="PPO on {what}", desc_fmt="PPO on {what}.", out_default="runs/ppo-<task>")
 
 
+RUN_FILES = ("checkpoint.pt", "curves.csv", "curves.png", "dataset", "run.json", "sessions.json")
+"""What a run writes in its folder (:mod:`distillhub.distill.runlog`): checked against the inputs first."""
+
+
 def run_distill(args: argparse.Namespace) -> int:
-    from distillhub.distill.ppmo import PPMORun
-    from distillhub.distill.settings import PPMOSettings, settings_from_args
+    import dataclasses
+
+    from distillhub.distill.ppmo import PPMORun, default_name, task_of
+    from distillhub.distill.settings import PPMOSettings, check_run, settings_from_args
 
     settings = settings_from_args(PPMOSettings, args, family=args.family)
-    _check_many(args)  # bad --seeds/--ladder before a run builds its environments
-    run = PPMORun(settings, args.out or "runs/placeholder")
-    if not args.out:
-        run.out = Path("runs") / run.name
+    _check_many(args)  # bad --seeds/--ladder/--ray-address before a run builds its environments
+    task = task_of(settings)
+    check_run(settings, task)  # its memory estimate, before the folder or an environment exists
+    out = Path(args.out) if args.out else Path("runs") / default_name(
+        dataclasses.replace(settings, k=settings.k or task.k_min), task)
+    inputs = [settings.init_from, str(Path(settings.init_from) / "dataset")] if settings.init_from else []
+    _check_out(out, args, inputs)
+    run = PPMORun(settings, out)
     if args.seeds or getattr(args, "ladder", None):
         return _many("ppmo", settings, run.out, args)
     ds = run.run(resume=args.resume, progress=not args.no_progress)
     r = ds.card.meta["results"][-1]
-    print(f"{ds.name}: {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± {r['std']:.1f} "
-          f"(meta-epoch {ds.card.meta['provenance']['selected_meta_epoch']} of {run.epoch}); dataset in {run.out / 'dataset'}")
+    print(one_line(f"{ds.name}: {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± "
+                   f"{r['std']:.1f} (meta-epoch {ds.card.meta['provenance']['selected_meta_epoch']} of {run.epoch}); "
+                   f"dataset in {run.out / 'dataset'}"))
     _say_unspent_budget(run, settings.meta_epochs, "--meta-epochs")
     return 0
+
+
+def _check_out(out: Path, args: argparse.Namespace, inputs: list[str]) -> None:
+    """The run folder(s), checked before anything starts: one for a run, one per seed or rung for several."""
+    from distillhub.distill import multirun
+
+    ladder = getattr(args, "ladder", None)
+    if ladder:
+        folders = [out.with_name(f"{out.name}-l{level}") for level in multirun.parse_levels(ladder)]
+    elif args.seeds:
+        folders = [multirun.seed_folder(out, s) for s in multirun.parse_seeds(args.seeds)]
+    else:
+        folders = [out]
+    for folder in folders:
+        check_output_folder(folder, inputs=inputs, writes=RUN_FILES)
 
 
 def _say_unspent_budget(run, cap: int, flag: str) -> None:
@@ -90,19 +124,23 @@ def _say_unspent_budget(run, cap: int, flag: str) -> None:
 
 
 def run_rl(args: argparse.Namespace) -> int:
+    from distillhub.distill.ppmo import task_of
     from distillhub.distill.ppo import PPORun
-    from distillhub.distill.settings import PPOSettings, settings_from_args
+    from distillhub.distill.settings import PPOSettings, check_run, settings_from_args
 
     settings = settings_from_args(PPOSettings, args, family=args.family)
     _check_many(args)
-    run = PPORun(settings, "runs/placeholder")
-    run.out = Path(args.out) if args.out else Path("runs") / f"ppo-{run.task.name}"
+    task = task_of(settings)
+    check_run(settings, task)
+    out = Path(args.out) if args.out else Path("runs") / f"ppo-{task.name}"
+    _check_out(out, args, [])
+    run = PPORun(settings, out)
     if args.seeds:
         return _many("ppo", settings, run.out, args)
     res = run.run(resume=args.resume, progress=not args.no_progress)
     where = run.task.label
-    print(f"PPO {where} after {run.epoch} epochs: {res['mean']:.1f} ± {res['std']:.1f} "
-          f"({res['n_learners']} x {res['n_episodes']} episodes, sampled actions); run folder {run.out}")
+    print(one_line(f"PPO {where} after {run.epoch} epochs: {res['mean']:.1f} ± {res['std']:.1f} "
+                   f"({res['n_learners']} x {res['n_episodes']} episodes, sampled actions); run folder {run.out}"))
     _say_unspent_budget(run, settings.epochs, "--epochs")
     return 0
 
@@ -110,7 +148,9 @@ def run_rl(args: argparse.Namespace) -> int:
 def _check_many(args: argparse.Namespace) -> None:
     from distillhub.distill import multirun
     from distillhub.errors import DistillhubError
+    from distillhub.executors import check_ray_address
 
+    check_ray_address(args.ray_address)
     ladder = getattr(args, "ladder", None)
     if ladder and args.seeds:
         raise DistillhubError("--ladder and --seeds are one or the other: run a ladder per seed with --seed")
@@ -150,8 +190,9 @@ def _many(algorithm: str, settings, base: Path, args: argparse.Namespace) -> int
     summaries = (executor or LocalExecutor()).run(jobs, desc=f"{len(jobs)} runs", unit="run", progress=not args.no_progress)
     for job, sm in zip(jobs, summaries, strict=True):
         r = sm["result"]
-        print(f"{job.label}: {sm['name']} {r['distribution']} {r['n_learners']}x{r['n_episodes']} = {r['mean']:.1f} ± "
-              f"{r['std']:.1f} after {sm['epochs']} epochs ({sm['seconds']:.1f} s); run folder {sm['out']}")
+        print(one_line(f"{job.label}: {sm['name']} {r['distribution']} {r['n_learners']}x{r['n_episodes']} = "
+                       f"{r['mean']:.1f} ± {r['std']:.1f} after {sm['epochs']} epochs ({sm['seconds']:.1f} s); "
+                       f"run folder {sm['out']}"))
     if not ladder and len(summaries) > 1:
         agg = multirun.summarise_runs(summaries)
         print(f"over {agg['n_runs']} seeds: {agg['mean']:.1f} ± {agg['std']:.1f} (mean ± std of the runs' means)")

@@ -16,7 +16,11 @@ from typing import Any
 from distillhub.errors import DistillhubError
 from distillhub.executors.base import Job
 
-__all__ = ["check_folders", "ladder_jobs", "parse_levels", "parse_seeds", "run_one", "seed_jobs", "summarise_runs"]
+__all__ = ["MAX_RUNS", "check_folders", "ladder_jobs", "parse_levels", "parse_seeds", "run_one", "seed_jobs",
+           "summarise_runs"]
+
+MAX_RUNS = 1000
+"""Most runs one ``--seeds`` may start (each is a run folder and a full training run; ``0..100000`` is a typo)."""
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -39,6 +43,9 @@ def _int_list(text: str, flag: str, example: str) -> list[int]:
             a, sep, b = part.strip().partition("..")
             lo, hi = int(a), int(b) if sep else int(a)
             step = 1 if hi >= lo else -1
+            if len(out) + abs(hi - lo) + 1 > MAX_RUNS:  # counted before the list is built
+                raise DistillhubError(f"{flag} `{text}` names more than {MAX_RUNS} runs; name at most {MAX_RUNS} "
+                                      "(each is a training run of its own)")
             out += range(lo, hi + step, step)
     except ValueError:
         raise DistillhubError(f"{flag} must be integers like {example}, got `{text}`") from None

@@ -39,7 +39,7 @@ from distillhub.distill.runlog import (
     write_curves,
     write_run_summary,
 )
-from distillhub.distill.settings import PPMOSettings, field_defaults
+from distillhub.distill.settings import PPMOSettings, check_run, field_defaults
 from distillhub.envs.training import make_train_env
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.core import evaluate
@@ -117,6 +117,7 @@ class PPMORun:
         self.auto_precision = settings.precision == "auto"  # chosen for this device here; a resume keeps the saved one
         self.s = dataclasses.replace(settings, precision=resolve_precision(settings.precision, self.device))
         self.task = task_of(settings)
+        check_run(self.s, self.task)  # its memory estimate and dataset size, before anything is allocated
         if self.s.k <= 0:
             self.s = dataclasses.replace(self.s, k=self.task.k_min)
         level = self.s.encoder_level

@@ -23,7 +23,7 @@ from distillhub.distill.common import (
 )
 from distillhub.distill.ppmo import FINAL_SEED, SELECTION_SEED, check_resume_settings, resumed_precision, task_of
 from distillhub.distill.runlog import drive, plot_curves, save_checkpoint, start, write_curves, write_run_summary
-from distillhub.distill.settings import PPOSettings, field_defaults
+from distillhub.distill.settings import PPOSettings, check_run, field_defaults
 from distillhub.envs.training import make_train_env
 from distillhub.evaluate.core import cell_seeds, score_policies
 from distillhub.evaluate.stats import summarize
@@ -44,6 +44,7 @@ class PPORun:
         self.s = dataclasses.replace(settings, precision=resolve_precision(settings.precision, self.device))
         check_reward_settings(self.s.reward_clip, self.s.reward_scale)
         self.task = task_of(settings)
+        check_run(self.s, self.task)  # its memory estimate, before anything is allocated
         self.out = Path(out_dir)
         self.spec = LearnerSpec.parse(settings.learner)
         autocast(self.s.precision, self.device)  # an unknown precision fails here, before any environment starts

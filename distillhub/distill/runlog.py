@@ -15,13 +15,14 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from distillhub.errors import DistillhubError
+from distillhub.errors import DistillhubError, path_kind
 
 if TYPE_CHECKING:
     from distillhub.distill.protocols import Run
 
 __all__ = [
     "PhaseClock",
+    "announce_final",
     "code_version",
     "hardware",
     "load_checkpoint",
@@ -80,8 +81,11 @@ def on_cpu(obj: Any) -> Any:
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
-    if not path.is_file():
+    kind = path_kind(path)
+    if kind == "nothing":
         raise DistillhubError(f"--resume: no checkpoint at {path}; start the run without --resume")
+    if kind != "a file":
+        raise DistillhubError(f"--resume: {path} is {kind}, not a checkpoint file; start a new run in another --out")
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any failure means the checkpoint is unusable
@@ -192,18 +196,27 @@ def drive(run: Run, *, total: int, desc: str, counter: str, step: Callable[[], d
     ``elapsed``, ``history``, ``checkpoint()``, ``checkpoint_path``); ``step()`` does one (meta-)epoch
     and returns its curve row; ``evaluate()`` returns the periodic score; ``postfix(row)`` the progress
     bar's fields. Ctrl-C or SIGTERM writes a checkpoint and raises a :class:`DistillhubError` saying how
-    to resume.
+    to resume. With a ``time_budget_s`` the bar counts the budget's seconds (its ETA is the budget's, not
+    that of ``total`` epochs the budget will never reach), and the epochs are among its fields. When the
+    loop ends, the final evaluation that follows is announced (it may take minutes, and is not counted
+    in the budget).
     """
     import time
 
     from tqdm.auto import tqdm
 
     s = run.s
-    bar = tqdm(total=total, initial=run.epoch, desc=desc, unit="ep", disable=not progress, dynamic_ncols=True)
+    budget = float(s.time_budget_s or 0.0)
+    if budget:
+        bar = tqdm(total=budget, initial=min(run.elapsed, budget), desc=desc, unit="s",
+                   disable=not progress, dynamic_ncols=True, bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s "
+                   "[{elapsed}<{remaining}{postfix}]")
+    else:
+        bar = tqdm(total=total, initial=run.epoch, desc=desc, unit="ep", disable=not progress, dynamic_ncols=True)
     last_ckpt = time.perf_counter()
     try:
         with sigterm_as_interrupt():
-            while run.epoch < total and not (s.time_budget_s and run.elapsed >= s.time_budget_s):
+            while run.epoch < total and not (budget and run.elapsed >= budget):
                 t0 = time.perf_counter()
                 row = step()
                 run.epoch += 1
@@ -212,8 +225,13 @@ def drive(run: Run, *, total: int, desc: str, counter: str, step: Callable[[], d
                 if s.eval_every and run.epoch % s.eval_every == 0:
                     row["eval_score"] = evaluate()
                 run.history.append(row)
-                bar.update(1)
-                bar.set_postfix(**postfix(row))
+                if budget:  # the budget's seconds (training steps only), or the epochs' share of them if ahead
+                    done = min(budget, max(run.elapsed, budget * run.epoch / max(total, 1)))
+                    bar.update(done - bar.n)
+                    bar.set_postfix(ep=f"{run.epoch}/{total}", **postfix(row))
+                else:
+                    bar.update(1)
+                    bar.set_postfix(**postfix(row))
                 if time.perf_counter() - last_ckpt >= s.checkpoint_every_s or (
                     s.checkpoint_every and run.epoch % s.checkpoint_every == 0
                 ):
@@ -228,6 +246,22 @@ def drive(run: Run, *, total: int, desc: str, counter: str, step: Callable[[], d
     finally:
         bar.close()
     run.checkpoint()
+    if progress:
+        announce_final(run, counter, total)
+
+
+def announce_final(run: Run, counter: str, total: int) -> None:
+    """One line on stderr before the final evaluation: why training stopped, and what is evaluated now."""
+    import sys
+
+    s = run.s
+    flag = "--meta-epochs" if counter == "meta_epoch" else "--epochs"
+    why = (f"--time-budget-s {s.time_budget_s:g} spent" if s.time_budget_s and run.elapsed >= s.time_budget_s
+           else f"{flag} {total} reached")
+    n, m = getattr(s, "final_learners", None), getattr(s, "final_episodes", None)
+    what = f"{n} learners x {m} episodes (--final-learners, --final-episodes)" if n and m else "the final policy"
+    print(f"training stopped after {run.epoch} {counter.replace('_', '-')}s, {run.elapsed:.0f} s ({why}); "
+          f"final evaluation: {what}", file=sys.stderr)
 
 
 def start(run: Run, *, resume: bool) -> None:

@@ -19,7 +19,7 @@ import torch
 from distillhub.envs.vector import EpisodeBatch
 from distillhub.errors import DistillhubError
 
-__all__ = ["PAPER_SETTINGS", "PIPELINES", "BatchedAtari", "EmulatorPart", "ale_game_id", "make_reference_env"]
+__all__ = ["PAPER_SETTINGS", "PIPELINES", "BatchedAtari", "EmulatorPart", "ale_game_id", "make_reference_env", "quiet_ale"]
 
 PIPELINES = {
     "ale-vector": "ale-py AtariVectorEnv (C++ threads) with the paper's settings",
@@ -37,10 +37,19 @@ def make_reference_env(game: str, *, noop_max: int = 30):
     except ImportError:
         raise DistillhubError('Atari needs ale-py and opencv: pip install "distillhub[atari]"') from None
     gym.register_envs(ale_py)
+    quiet_ale()
     env = gym.make(f"{game}NoFrameskip-v4")
     env = AtariPreprocessing(env, noop_max=noop_max, frame_skip=4, screen_size=84, grayscale_obs=True,
                              scale_obs=True, terminal_on_life_loss=False)
     return FrameStackObservation(env, 4)
+
+def quiet_ale() -> None:
+    """Keep ALE's banner ("A.L.E: Arcade Learning Environment ... [Powered by Stella]") and its info lines off
+    stderr: only its errors are printed. Called before every emulator is made."""
+    from ale_py import ALEInterface, LoggerMode
+
+    ALEInterface.setLoggerMode(LoggerMode.Error)
+
 
 PAPER_SETTINGS: dict[str, Any] = {
     "frameskip": 4, "maxpool": True, "noop_max": 30, "img_height": 84, "img_width": 84, "grayscale": True,
@@ -104,6 +113,7 @@ class BatchedAtari(EpisodeBatch):
             except ImportError:
                 raise DistillhubError('Atari needs ale-py: pip install "distillhub[atari]"') from None
             settings = {**PAPER_SETTINGS, "noop_max": noop_max}
+            quiet_ale()
 
             def make(k: int):
                 return AtariVectorEnv(ale_game_id(game), k, num_threads=num_threads or threads,

@@ -19,6 +19,7 @@ from distillhub.evaluate.guards import (
     cell_what,
     check_cell,
     check_cell_args,
+    check_protocol,
     finite_learners,
     nonfinite_note,
     preflight_random,
@@ -133,12 +134,14 @@ def evaluate(
     precision: str = "float32",
     pipeline: str | None = None,
     executor: str | Executor | None = None,
+    protocol: str = "v2",
 ) -> CellResult:
     """Score ``n_learners`` learners from ``distribution``, each trained one step on ``dataset``.
 
     Learners are initialised on the CPU from a generator seeded by ``seed`` (so a seed means the
     same learners on every device), trained together, and each runs ``n_episodes`` episodes with
-    sampled actions. Learners are processed in chunks of at most ``max_envs`` episodes at a time; the
+    sampled actions. Learners are processed in chunks of at most 25 learners (``protocol`` v2; v1: as many as
+    ``max_envs`` episodes at a time allow) and ``max_envs`` episodes at a time; the
     first chunk continues the cell's generators and chunk ``c`` draws from seeds derived from ``(seed,
     c)`` (:func:`chunk_seeds`), so the chunks can run anywhere, in any order, and a cell's scores depend
     only on its settings. ``executor`` runs the chunks (``local``, ``ray`` or an
@@ -156,7 +159,7 @@ def evaluate(
     """
     plan = plan_cell(dataset, distribution, n_learners=n_learners, n_episodes=n_episodes, seed=seed, device=device,
                      max_envs=max_envs, max_steps=max_steps, obs_norm=obs_norm, warmup_steps=warmup_steps, env=env,
-                     precision=precision, pipeline=pipeline)
+                     precision=precision, pipeline=pipeline, protocol=protocol)
     start = time.perf_counter()
     if executor is None:
         parts = [run_chunk(plan, i, on_step=on_step) for i in range(plan.n_chunks)]
@@ -196,6 +199,7 @@ class CellPlan:
     """The initialisation generator's state once the specs are drawn: chunk 0 continues from it."""
     obs_norm: Any = "auto"
     warmup_steps: int = 1000
+    protocol: str = "v2"
 
     @property
     def n_learners(self) -> int:
@@ -225,7 +229,7 @@ class CellPlan:
             notes.append(f"played on the {self.task.env_kwargs['pipeline']} pipeline; the dataset was made with "
                          f"{self.dataset.task.env_kwargs.get('pipeline', 'ale-vector')}")
         if self.n_chunks > 1:
-            notes.append(f"{self.n_chunks} chunks of {self.chunk} learners")
+            notes.append(f"protocol {self.protocol}: {self.n_chunks} chunks of {self.chunk} learners")
         return CellResult(self.dataset.name, self.dist_name, self.n_learners, self.n_episodes, self.seed, scores,
                           seconds, str(self.device), [str(s) for s in self.specs], "; ".join(n for n in notes if n))
 
@@ -233,10 +237,13 @@ class CellPlan:
 def plan_cell(dataset: Dataset, distribution: str | Distribution = "lambda", *, n_learners: int = 100,
               n_episodes: int = 100, seed: int = 0, device: str | torch.device | None = "cpu", max_envs: int = 20_000,
               max_steps: int | None = None, obs_norm: str | ObsNorm = "auto", warmup_steps: int = 1000,
-              env: str | Task | None = None, precision: str = "float32", pipeline: str | None = None) -> CellPlan:
-    """Every check of :func:`evaluate`, then the cell's learners drawn and its chunks laid out."""
+              env: str | Task | None = None, precision: str = "float32", pipeline: str | None = None,
+              protocol: str = "v2") -> CellPlan:
+    """Every check of :func:`evaluate`, then the cell's learners drawn and its chunks laid out (``protocol``:
+    see :data:`~distillhub.evaluate.guards.PROTOCOLS`)."""
     n_learners, n_episodes, seed, max_steps = check_cell_args(n_learners, n_episodes, seed, max_steps)
     max_envs = check_count(max_envs, "max_envs")
+    check_protocol(protocol)
     scoring_task(dataset, env)
     check_obs_norm(obs_norm, dataset)
     dtype = play_dtype(precision, dataset)
@@ -245,7 +252,8 @@ def plan_cell(dataset: Dataset, distribution: str | Distribution = "lambda", *, 
     dev = _device(device)
     init_seed, _ = cell_seeds(seed)
     g_init = torch.Generator().manual_seed(init_seed)
-    what, size = cell_what(dataset, dist, n_learners, n_episodes), cell_size(dataset, task, n_learners, n_episodes, max_envs)
+    what, size = cell_what(dataset, dist, n_learners, n_episodes), cell_size(dataset, task, n_learners, n_episodes, max_envs,
+                                                                                  protocol)
     check_cell(task, what, **size)  # the counts alone, before sampling a spec per learner
     specs = dist.sample(n_learners, g_init)
     check_cell(task, what, specs=specs, **size)  # the learners' own sizes (h = 10^9 is refused here)
@@ -253,7 +261,7 @@ def plan_cell(dataset: Dataset, distribution: str | Distribution = "lambda", *, 
         raise DistillhubError(f"`{dist.name}` samples nature_cnn learners (alpha_a, the Atari CNN); `{dataset.name}` is a "
                               f"{task.family} dataset, whose learners are MLPs: use an mlp(...) spec")
     return CellPlan(dataset, task, dist.name, dist.note, specs, n_episodes, seed, dev, precision if dtype != torch.float32
-                    else "float32", max_steps, size["chunk"], g_init.get_state(), obs_norm, warmup_steps)
+                    else "float32", max_steps, size["chunk"], g_init.get_state(), obs_norm, warmup_steps, protocol)
 
 
 def run_cells(cells: Sequence[CellPlan | Job], executor: str | Executor | None = None, *, progress: bool = False,

@@ -15,14 +15,45 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from distillhub.errors import DistillhubError
 from distillhub.limits import check_count, check_memory, check_seed
 from distillhub.tasks import Task
 
 if TYPE_CHECKING:
     from distillhub.learners.protocols import Learners
 
-__all__ = ["BOOKKEEPING_BYTES", "cell_bytes", "cell_size", "cell_what", "check_cell", "check_cell_args",
-           "finite_learners", "finite_policy", "nonfinite_note", "preflight", "preflight_random"]
+__all__ = [
+    "BOOKKEEPING_BYTES",
+    "CHUNK_LEARNERS",
+    "PROTOCOLS",
+    "cell_bytes",
+    "cell_size",
+    "cell_what",
+    "check_cell",
+    "check_cell_args",
+    "check_protocol",
+    "finite_learners",
+    "finite_policy",
+    "nonfinite_note",
+    "preflight",
+    "preflight_random",
+]
+
+PROTOCOLS = ("v2", "v1")
+"""Evaluation protocols (docs/protocol.md#evaluation), newest first: ``v2`` cuts a discrete-action cell's learners
+into chunks of :data:`CHUNK_LEARNERS` that any number of workers run side by side with the same numbers; ``v1``
+played them in as few chunks as ``max_envs`` allowed (one for a 100 x 100 cell), as results before v2 were made."""
+CHUNK_LEARNERS = 25
+"""Protocol v2: learners per chunk of a discrete-action cell (fewer where ``max_envs`` allows fewer)."""
+
+
+def check_protocol(protocol: str) -> str:
+    """``protocol`` if it is one of :data:`PROTOCOLS`, else one line naming them."""
+    if protocol not in PROTOCOLS:
+        raise DistillhubError(f"--protocol must be one of {', '.join(PROTOCOLS)}, got `{protocol}` "
+                              "(v1 reproduces results made before the fixed chunks of v2)")
+    return protocol
+
 
 BOOKKEEPING_BYTES = 600
 """Python-side memory per learner of a cell: its spec object, its spec string in the result, its score."""
@@ -62,10 +93,16 @@ def check_cell(task: Task, what: str, **kwargs) -> None:
     check_memory(cell_bytes(task, **kwargs), what)
 
 
-def cell_size(dataset, task: Task, n_learners: int, n_episodes: int, max_envs: int) -> dict:
-    """The :func:`cell_bytes` arguments of the evaluator's cell (learners at a time as it chunks them)."""
+def cell_size(dataset, task: Task, n_learners: int, n_episodes: int, max_envs: int, protocol: str = "v2") -> dict:
+    """The :func:`cell_bytes` arguments of the evaluator's cell (learners at a time as it chunks them: under
+    ``protocol`` v2 at most :data:`CHUNK_LEARNERS`, and never more than ``max_envs`` episodes at once)."""
     # continuous control plays every learner at once (one shared observation normaliser per cell)
-    chunk = n_learners if task.action_space == "continuous" else max(1, max_envs // n_episodes)
+    if task.action_space == "continuous":
+        chunk = n_learners
+    else:
+        chunk = max(1, max_envs // n_episodes)
+        if protocol != "v1":
+            chunk = min(chunk, CHUNK_LEARNERS)
     level = (dataset.card.meta.get("encoder") or {}).get("level") or 0
     return {"n_learners": n_learners, "n_episodes": n_episodes, "k": dataset.k, "chunk": chunk, "level": int(level)}
 

@@ -13,7 +13,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from distillhub.errors import did_you_mean
+from distillhub.errors import DistillhubTypeError, InvalidArgumentError, InvalidArgumentTypeError, did_you_mean
 
 if TYPE_CHECKING:
     import torch
@@ -22,7 +22,11 @@ if TYPE_CHECKING:
     from distillhub.evaluate.obsnorm import ObsNorm
     from distillhub.tasks import Task
 
-__all__ = ["EvalOptions"]
+__all__ = ["MAX_EPISODE_STEPS", "EvalOptions"]
+
+MAX_EPISODE_STEPS = 10**8
+"""Most agent steps an episode may be capped at (``max_steps``): Atari's own limit is 27,000 steps, and ALE counts
+frames, four a step, in a 32-bit integer; a cap of 10^30 would overflow the step counters."""
 
 
 @dataclass(frozen=True)
@@ -55,20 +59,55 @@ class EvalOptions:
     """Dtype the trained Atari learners play in: ``float32`` or ``bfloat16`` (training stays float32)."""
     pipeline: str | None = None
     """Atari preprocessing to play on: None or ``dataset`` (the card's), ``ale-vector`` or ``gymnasium``."""
+    protocol: str = "v2"
+    """The evaluation protocol (docs/protocol.md#evaluation): ``v2`` (fixed chunks of 25 learners: the same numbers
+    on any number of workers) or ``v1`` (as results made before v2 were, bit for bit)."""
     random_agent: bool = False
     """Also score the uniform random agent, one row per dataset, with the same counts, seed and ``max_steps``."""
+
+    def __post_init__(self) -> None:
+        """Refuse a field of the wrong type or out of its range, in one line naming it: the same rules for
+        ``eval``'s flags, the API's keyword arguments and a table definition's values."""
+        most = 2**63 - 1  # a count beyond int64 is no count (and overflows the memory estimate's floats)
+        counts = {"n_learners": (1, most), "n_episodes": (1, most), "seed": (0, 2**64 - 1), "max_envs": (1, most),
+                  "max_steps": (1, MAX_EPISODE_STEPS), "warmup_steps": (1, MAX_EPISODE_STEPS)}
+        for name, (low, high) in counts.items():
+            value = getattr(self, name)
+            if value is None and name == "max_steps":
+                continue
+            if isinstance(value, bool) or not hasattr(value, "__index__"):
+                raise InvalidArgumentTypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}",
+                                               argument=name)
+            number = int(value.__index__())
+            if not low <= number <= high:
+                bound = f"from {low} to {high}" if high != most else f">= {low}"
+                raise InvalidArgumentError(f"{name} must be an integer {bound}, got {number}", argument=name)
+            object.__setattr__(self, name, number)  # a numpy integer becomes an int
+        import sys
+
+        torch = sys.modules.get("torch")  # a torch.device can only come from a loaded torch
+        kinds = {"device": (str, type(None), *((torch.device,) if torch else ())), "precision": (str,),
+                 "pipeline": (str, type(None)), "random_agent": (bool,)}
+        for name, allowed in kinds.items():
+            if not isinstance(getattr(self, name), allowed):
+                raise InvalidArgumentTypeError(f"{name} must be {_TYPE_NAMES[name]}, got "
+                                               f"{type(getattr(self, name)).__name__}", argument=name)
+        if not (self.env is None or isinstance(self.env, str) or hasattr(self.env, "env_id")):
+            raise InvalidArgumentTypeError(f"env must be {_TYPE_NAMES['env']}, got {type(self.env).__name__}",
+                                           argument="env")
 
     @classmethod
     def of(cls, options: EvalOptions | None = None, /, **settings: Any) -> EvalOptions:
         """``options`` (default: the defaults) with ``settings`` replacing fields by name, as the API's and
         the tables' keyword arguments do; a name that is no field is refused with a did-you-mean."""
         if options is not None and not isinstance(options, EvalOptions):
-            raise TypeError(f"options must be an EvalOptions, got {type(options).__name__}")
+            raise DistillhubTypeError(f"options must be an EvalOptions, got {type(options).__name__}",
+                                      argument="options")
         names = [f.name for f in dataclasses.fields(cls)]
         for key in settings:
             if key not in names:
-                raise TypeError(f"unknown evaluation setting `{key}`{did_you_mean(key, names)}; the settings are "
-                                f"EvalOptions' fields: {', '.join(names)}")
+                raise DistillhubTypeError(f"unknown evaluation setting `{key}`{did_you_mean(key, names)}; the settings "
+                                          f"are EvalOptions' fields: {', '.join(names)}", argument=key)
         return dataclasses.replace(options or cls(), **settings)
 
     def replace(self, **changes: Any) -> EvalOptions:
@@ -98,3 +137,8 @@ class EvalOptions:
         play_dtype(self.precision, dataset)
         play_task(dataset, self.pipeline)
         check_obs_norm(self.obs_norm, dataset)
+
+
+_TYPE_NAMES = {"device": "a device name (cpu, cuda, cuda:N, auto), a torch.device or None",
+               "precision": "a name (float32, bfloat16)", "pipeline": "a name (dataset, ale-vector, gymnasium) or None",
+               "random_agent": "True or False", "env": "an environment id (Hopper-v4, cartpole-2d), a Task or None"}

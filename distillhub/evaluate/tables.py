@@ -15,7 +15,7 @@ from distillhub.evaluate.guards import preflight_random
 from distillhub.evaluate.options import EvalOptions
 from distillhub.evaluate.play import play_task
 from distillhub.executors.base import Executor, Job
-from distillhub.learners.distributions import Distribution, get_distribution, grid_distributions, parse_arch_grid
+from distillhub.learners.distributions import Distribution, check_arch_grid, get_distribution, grid_distributions
 from distillhub.learners.spec import LearnerSpec
 
 __all__ = ["FORMATS", "brief", "evaluate_arch_grid", "evaluate_table", "grid_pivot", "pivot", "render", "render_eval"]
@@ -69,16 +69,19 @@ def evaluate_arch_grid(
     random agent's row (``L`` and ``h`` empty) if ``random_agent``; ``options``, ``settings`` and
     ``executor`` as in :func:`evaluate_table`."""
     opts = EvalOptions.of(options, **settings)
-    grid = parse_arch_grid(grid) if isinstance(grid, str) else grid
+    grid = check_arch_grid(grid)  # a string parsed, a mapping checked
     cells = grid_distributions(grid, base or LearnerSpec(), paper_rows=paper_rows)
     opts.check(dataset)
-    # every cell planned (arguments, memory, learners drawn) before the first runs
-    work: list[CellPlan | Job] = [plan_cell(dataset, dist, **opts.cell_kwargs()) for _, _, dist in cells]
+    # every cell planned (arguments, memory, learners drawn) before the first runs; cells that share one
+    # distribution (an L = 0 row: one architecture whatever h) are evaluated once
+    unique = list({id(dist): dist for _, _, dist in cells}.values())
+    work: list[CellPlan | Job] = [plan_cell(dataset, dist, **opts.cell_kwargs()) for dist in unique]
     if opts.random_agent:
         _preflight_random(dataset, opts)
         work.append(_random_job(dataset, opts))
     results = run_cells(work, executor, progress=progress, desc=f"grid {dataset.name}")
-    rows = [{"L": L, "h": h, **r.row()} for (L, h, _), r in zip(cells, results, strict=False)]
+    by_dist = {id(dist): r for dist, r in zip(unique, results, strict=False)}
+    rows = [{"L": L, "h": h, **by_dist[id(dist)].row()} for L, h, dist in cells]
     if opts.random_agent:
         rows.append({"L": None, "h": None, **results[-1].row()})
     df = pd.DataFrame(rows)

@@ -9,17 +9,17 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from distillhub.constants import RAY_ADDRESS, env
-from distillhub.errors import DistillhubError
-from distillhub.executors.base import Executor, Job, check_jobs
+from distillhub.errors import DistillhubError, DistillhubTypeError
+from distillhub.executors.base import Executor, Job, check_jobs, check_ray_address
 from distillhub.executors.local import LocalExecutor
 
 if TYPE_CHECKING:
     from distillhub.executors.rayexec import RayExecutor
 
-__all__ = ["EXECUTORS", "Executor", "Job", "LocalExecutor", "RayExecutor", "check_jobs", "get_executor"]
+__all__ = ["EXECUTORS", "Executor", "Job", "LocalExecutor", "RayExecutor", "check_jobs", "check_ray_address",
+           "get_executor"]
 
 EXECUTORS = ("local", "ray")
-
 
 def get_executor(executor: str | Executor | None = None, *, address: str | None = None,
                  workers: int | None = None) -> Executor:
@@ -28,10 +28,12 @@ def get_executor(executor: str | Executor | None = None, *, address: str | None 
     ``RAY_ADDRESS``) connects Ray to a running cluster; naming one implies ``ray``."""
     if executor is not None and not isinstance(executor, str):
         if not isinstance(executor, Executor):
-            raise TypeError(f"executor must be `local`, `ray` or an Executor, got {type(executor).__name__}")
+            raise DistillhubTypeError(f"executor must be `local`, `ray` or an Executor, got {type(executor).__name__}",
+                                      argument="executor")
         return executor
+    check_ray_address(address or None)
     name = executor or ("ray" if address else "local")
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise DistillhubError(f"--workers must be a positive integer, got {workers!r}")
     if name == "local":
         if address:
@@ -40,7 +42,7 @@ def get_executor(executor: str | Executor | None = None, *, address: str | None 
     if name == "ray":
         from distillhub.executors.rayexec import RayExecutor
 
-        return RayExecutor(address or env(RAY_ADDRESS), num_cpus=workers)
+        return RayExecutor(address or check_ray_address(env(RAY_ADDRESS) or None, flag="RAY_ADDRESS"), num_cpus=workers)
     raise DistillhubError(f"--executor must be one of {', '.join(EXECUTORS)}, got `{name}`")
 
 

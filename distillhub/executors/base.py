@@ -8,11 +8,14 @@ the Ray executor give the same numbers for any number of workers, in any order o
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-__all__ = ["Executor", "Job", "check_jobs"]
+from distillhub.errors import DistillhubTypeError, InvalidArgumentError
+
+__all__ = ["Executor", "Job", "check_jobs", "check_ray_address"]
 
 
 @dataclass(frozen=True)
@@ -55,3 +58,26 @@ def check_jobs(jobs: Sequence[Job]) -> None:
         bad = [n for n in job.needs if not 0 <= n < i]
         if bad:
             raise ValueError(f"job {i} ({job.label or job.fn.__name__}) needs jobs {bad}, which are not earlier jobs")
+
+
+_HOST = r"(?:[A-Za-z0-9](?:[A-Za-z0-9._-]{0,252})|\[[0-9A-Fa-f:.]{2,45}\])"
+_RAY_ADDRESS = re.compile(rf"(?:(?P<client>ray://)?(?P<host>{_HOST})(?::(?P<port>[0-9]{{1,5}}))?)")
+
+
+def check_ray_address(address: str | None, *, flag: str = "--ray-address") -> str | None:
+    """``address`` if Ray can be asked to connect to it: ``auto``, ``local``, ``HOST:PORT`` (a cluster's GCS) or
+    ``ray://HOST:PORT`` (Ray Client); anything else (``bogus://x:1``, a port of 70000) is refused in one line
+    before Ray is imported, rather than with Ray's own traceback."""
+    if address is None:
+        return None
+    if not isinstance(address, str):
+        raise DistillhubTypeError(f"{flag} must be a string such as auto or ray://HOST:10001, got "
+                                  f"{type(address).__name__}", argument=flag)
+    m = _RAY_ADDRESS.fullmatch(address)
+    port = m.group("port") if m else None
+    if address in ("auto", "local") or (m and (port is None or 1 <= int(port) <= 65535)
+                                        and (port is not None or m.group("client"))):
+        return address
+    raise InvalidArgumentError(f"{flag} `{address}` is no Ray address: use auto (the cluster this machine "
+                               "belongs to), HOST:PORT (its head, e.g. 10.0.0.5:6379) or ray://HOST:10001 (Ray Client)",
+                               argument=flag)

@@ -15,8 +15,8 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from distillhub.constants import RAY_ADDRESS, env
-from distillhub.errors import DistillhubError
-from distillhub.executors.base import Job, check_jobs
+from distillhub.errors import DistillhubError, one_line
+from distillhub.executors.base import Job, check_jobs, check_ray_address
 
 __all__ = ["RayExecutor", "require_ray"]
 
@@ -41,11 +41,11 @@ class RayExecutor:
     name = "ray"
 
     def __init__(self, address: str | None = None, *, num_cpus: int | None = None, max_retries: int = 3):
+        address = check_ray_address(address or None) or check_ray_address(env(RAY_ADDRESS) or None, flag="RAY_ADDRESS")
         ray = require_ray()
         self.ray = ray
         self.max_retries = max_retries
         self._owned = False
-        address = address or env(RAY_ADDRESS) or None
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                                       "configure_logging": False}
@@ -55,9 +55,11 @@ class RayExecutor:
                 kwargs["num_cpus"] = num_cpus
             try:
                 ray.init(**kwargs)
-            except ConnectionError as e:
-                raise DistillhubError(f"cannot reach the Ray cluster at `{address}` ({e}): start one with "
-                                      "`ray start --head`, or drop --ray-address for a local Ray") from None
+            except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:  # Ray's own: one line, no traceback
+                why = one_line(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__, limit=300)
+                where = f"the Ray cluster at `{address}`" if address else "a local Ray"
+                raise DistillhubError(f"cannot start or reach {where} ({why}): start one with `ray start --head`, "
+                                      "or drop --ray-address for a local Ray") from None
             self._owned = True
         self._remote: dict[tuple[Callable, float, float], Any] = {}
 

@@ -6,12 +6,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from distillhub.dataset import Dataset
 from distillhub.errors import DistillhubError, InvalidSpecError, UnknownNameError
 from distillhub.learners.distributions import get_distribution, parse_arch_grid
 from distillhub.learners.spec import LearnerSpec
+from distillhub.limits import MAX_TEXT_BYTES
+from distillhub.safeload import read_yaml
 from distillhub.tasks import parse_task
 
 __all__ = ["Experiment", "dataset_ref", "load_experiment"]
@@ -68,15 +68,7 @@ def load_experiment(path: str | Path) -> Experiment:
     if not path.is_file():
         stems = sorted(p.stem for p in path.parent.glob("*.yaml")) if path.parent.is_dir() else []
         raise UnknownNameError("experiment", str(path), [str(path.parent / k) for k in stems])
-    if path.stat().st_size > _MAX_DEFINITION_BYTES:
-        raise InvalidSpecError(f"{path}: {path.stat().st_size} bytes is no experiment definition (at most "
-                               f"{_MAX_DEFINITION_BYTES})")
-    try:
-        d = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise InvalidSpecError(f"{path}: not a UTF-8 text file") from None
-    except (yaml.YAMLError, RecursionError) as exc:
-        raise DistillhubError(f"{path}: not valid YAML ({exc.__class__.__name__})") from None
+    d = read_yaml(path, kind="experiment definition", max_bytes=_MAX_DEFINITION_BYTES, error=InvalidSpecError)
     if not isinstance(d, dict) or d.get("kind") not in _KINDS:
         raise DistillhubError(f"{path}: field `kind` must be one of {', '.join(_KINDS)}")
     known = set(Experiment.__dataclass_fields__) - {"path", "name"}
@@ -87,7 +79,7 @@ def load_experiment(path: str | Path) -> Experiment:
     return Experiment(name=path.stem, path=path, **d)
 
 
-_MAX_DEFINITION_BYTES = 1 << 20
+_MAX_DEFINITION_BYTES = MAX_TEXT_BYTES
 # field -> what each item of the list must be
 
 

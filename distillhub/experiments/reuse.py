@@ -11,17 +11,18 @@ from typing import Any
 from distillhub.dataset import Dataset
 from distillhub.errors import DistillhubError
 from distillhub.evaluate.options import EvalOptions
+from distillhub.safeload import read_json
 
 __all__ = ["REUSED", "REUSED_LEGACY", "cell_key", "saved_cell", "saved_rows"]
+
+MAX_RESULTS_BYTES = 16 << 20  # a table's JSON: a few hundred bytes per cell, and the largest grid has a few hundred cells
 
 
 def saved_rows(path: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         raise DistillhubError(f"--reuse: {path} not found (a table's earlier run writes it); run without --reuse once")
-    try:
-        rows = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DistillhubError(f"--reuse: {path} is not a table's JSON ({e}); run without --reuse") from None
+    rows = read_json(path, what=f"--reuse: {path}", kind="table's JSON", max_bytes=MAX_RESULTS_BYTES,
+                     error=lambda m: DistillhubError(f"{m}; run without --reuse"))
     if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
         raise DistillhubError(f"--reuse: {path} is not a table's JSON (a list of rows); run without --reuse")
     return rows

@@ -29,15 +29,15 @@ __all__ = ["convergence_epoch", "run_experiment", "within_paper", "write_results
 
 def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes: int | None = None,
                    seed: int | None = None, device: str | None = "cpu", progress: bool = False,
-                   executor: str | Executor | None = None,
-                   reuse: str | Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+                   executor: str | Executor | None = None, reuse: str | Path | None = None,
+                   protocol: str = "v2") -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run a definition; return (long rows, the paper-shaped wide table). ``executor`` runs the cells
     (see :func:`evaluate_table`) and a fidelity study's ground truth. ``reuse``: a comparison's saved
     ``NAME.json``, whose cells of the same definition are copied instead of evaluated (see
-    :func:`saved_cell`)."""
+    :func:`saved_cell`). ``protocol``: the evaluation protocol of every cell (``v2``; ``v1`` as before it)."""
     opts = EvalOptions(n_learners=n_learners or exp.n_learners, n_episodes=n_episodes or exp.n_episodes,
                        seed=exp.seed if seed is None else seed, device=device, obs_norm=exp.obs_norm,
-                       random_agent=exp.random_agent)
+                       random_agent=exp.random_agent, protocol=protocol)
     saved = None
     if reuse is not None:
         if exp.kind != "comparison":
@@ -69,6 +69,7 @@ def run_experiment(exp: Experiment, *, n_learners: int | None = None, n_episodes
         jobs = [Job(evaluate_random, (parse_task(t),), opts.random_kwargs(), label=t) for t in exp.tasks]
         long = pd.DataFrame([r.row() for r in run_cells(jobs, executor, progress=progress, desc="random agent")])
         wide = pivot(long, index="dataset", columns="distribution", order=exp.tasks)
+    long.attrs["protocol"] = protocol
     return long, wide
 
 
@@ -82,6 +83,8 @@ def write_results(exp: Experiment, long: pd.DataFrame, wide: pd.DataFrame, out_d
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     header = f"# {exp.title}\n\n" + "".join(f"- {n}\n" for n in exp.notes)
+    protocol = long.attrs.get("protocol", "v2")
+    header += f"- evaluation protocol {protocol} (distillhub's docs/protocol.md, Evaluation)\n"
     sizes = long[["n_learners", "n_episodes", "seed"]].dropna().drop_duplicates()
     if len(sizes) == 1:
         n, m, seed = (int(v) for v in sizes.iloc[0])
@@ -96,8 +99,9 @@ def write_results(exp: Experiment, long: pd.DataFrame, wide: pd.DataFrame, out_d
     extra = f"\n{long.attrs['extra_md']}" if long.attrs.get("extra_md") else ""
     texts = {".md": header + render(long, wide, "md") + "\n" + extra, ".csv": render(long, wide, "csv"),
              ".json": render(long, wide, "json")}
-    if "archs" in long.attrs:  # a fidelity study: every architecture's scores beside the metrics
+    if "archs" in long.attrs:  # a fidelity study: every architecture's scores beside the metrics, and its settings
         texts["-archs.csv"] = long.attrs["archs"].to_csv(index=False)
+        texts["-settings.json"] = json.dumps(long.attrs["settings"], indent=2) + "\n"
     paths = []
     for suffix, text in texts.items():
         path = out_dir / f"{exp.name}{suffix}"
@@ -266,6 +270,7 @@ def _fidelity(exp: Experiment, n_learners: int | None, n_episodes: int | None, s
                           executor=executor)
     long = result.metrics.copy()
     long.attrs["archs"] = result.archs
+    long.attrs["settings"] = result.settings_record()
     long.attrs["extra_md"] = result.groups_markdown()  # where the one-step score mis-ranks, after the table
     exp.notes = [result.summary(), *exp.notes, *result.notes()]
     return long, result.table()

@@ -36,7 +36,7 @@ from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_device
 from distillhub.tasks import Task, task_from_dict
 
-__all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "ground_truth"]
+__all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "curve_area", "ground_truth"]
 
 GT_PROTOCOL = "batched-ppo-v1"  # bump when training or scoring changes meaning: old entries stop matching
 ONE_BY_ONE_PROTOCOL = "ppo-run-v1"  # MuJoCo and gym: `distillhub rl`'s PPORun, one policy per job
@@ -151,7 +151,8 @@ def ground_truth(
     """Each architecture of ``specs`` trained by PPO on ``task`` for ``env_steps`` environment steps
     with each seed of ``seeds`` (an int ``n`` means seeds ``0..n-1``), then scored over ``episodes``
     episodes with sampled actions. One row per (spec, seed): ``spec, seed, score, train_return,
-    env_steps, seconds, cached``; cached results are read, missing ones trained and written."""
+    env_steps, seconds, cached`` and ``auc`` (:func:`curve_area` of the cached training curve, so entries
+    written before it was reported give it too); cached results are read, missing ones trained and written."""
     check_trainable(task)
     config = effective_config(task, config or PPOConfig())  # MuJoCo/gym: the family's PPO defaults where not given
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
@@ -204,7 +205,23 @@ def ground_truth(
     rows = []
     for spec, seed in wanted:
         e = found[(str(spec), seed)]
-        tr = [v for v in e["train_returns"] if not math.isnan(v)]
+        curve = e.get("train_returns") or []  # every entry holds it; an entry without one reads as no curve
+        tr = [v for v in curve if v is not None and not math.isnan(v)]
         rows.append({"spec": str(spec), "seed": seed, "score": e["score"], "train_return": tr[-1] if tr else float("nan"),
-                     "env_steps": e["env_steps"], "seconds": e["seconds"], "cached": e["cached"]})
+                     "auc": curve_area(curve), "env_steps": e["env_steps"], "seconds": e["seconds"],
+                     "cached": e["cached"]})
     return pd.DataFrame(rows)
+
+
+def curve_area(train_returns: Sequence[float | None]) -> float:
+    """The area under a PPO learning curve, per rollout: the mean over the rollouts of the training return, a
+    rollout where no episode ended (NaN) taking the last value before it (the curve is a step function of the
+    episodes that ended), the rollouts before the first ended episode left out. NaN for a curve without one.
+    This is the second target a NAS user asks about: how fast an architecture learns, not only where it ends."""
+    values, last = [], float("nan")
+    for v in train_returns:
+        if v is not None and not math.isnan(v):
+            last = float(v)
+        if not math.isnan(last):
+            values.append(last)
+    return float(sum(values) / len(values)) if values else float("nan")

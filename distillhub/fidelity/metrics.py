@@ -8,7 +8,15 @@ For a proxy ``p`` and ground truth ``t`` over the same architectures:
   (does the proxy order the good ones?); NaN with fewer than k architectures;
 - ``top1_pct_of_best``: the true return of the proxy's favourite, as % of the true best (the
   favourite's return is averaged over the architectures tied for the proxy's best score);
-- ``regret_at_1_pct``: 100 minus that, the share of the best return lost by trusting the proxy.
+- ``regret_at_1_pct``: 100 minus that, the share of the best return lost by trusting the proxy;
+- ``partial_spearman``: Spearman's rho with the parameter count held fixed: the ranks of ``p`` and of ``t``
+  each residualised (least squares, with an intercept) on the rank of the parameter count (the rank of log
+  params is the same), then correlated; what a proxy knows beyond "bigger is better";
+- ``spearman_binned``: Spearman's rho within parameter-count bins (quartiles of log params by default,
+  :func:`param_bins`), averaged over the bins weighted by their size (bins of fewer than 3 architectures, or
+  where either score is constant, left out).
+
+The two size-controlled metrics need the parameter counts (``size``); without them they are left out.
 
 Each comes with a 95% percentile bootstrap interval over architectures (resampled with replacement,
 proxy and truth together). The **noise ceiling** applies the same metrics to the ground truth against
@@ -21,24 +29,50 @@ from __future__ import annotations
 
 import functools
 import itertools
+import math
 import warnings
 from collections.abc import Callable
 
 import numpy as np
 from scipy import stats as sstats
 
-__all__ = ["GROUP_FIELDS", "METRICS", "TOP_K", "bootstrap_metrics", "group_ranking", "noise_ceiling", "rank_metrics",
-           "seed_splits"]
+__all__ = ["GROUP_FIELDS", "METRICS", "SIZE_METRICS", "TOP_K", "binned_spearman", "bootstrap_metrics", "group_ranking",
+           "noise_ceiling", "param_bins", "partial_spearman", "rank_metrics", "seed_splits"]
 
 TOP_K = (5, 10, 20)
-METRICS = ("spearman", "kendall", *(f"spearman_top{k}" for k in TOP_K), "top1_pct_of_best", "regret_at_1_pct")
+SIZE_METRICS = ("partial_spearman", "spearman_binned")
+"""The metrics that control for the parameter count (left out when :func:`rank_metrics` is given no sizes)."""
+METRICS = ("spearman", "kendall", *SIZE_METRICS, *(f"spearman_top{k}" for k in TOP_K), "top1_pct_of_best",
+           "regret_at_1_pct")
+
+
+def _rankdata(a: np.ndarray) -> np.ndarray:
+    """``scipy.stats.rankdata(a)`` (average ranks for ties, 1-based; all NaN if any is NaN), without its
+    wrappers: a bootstrap calls it hundreds of thousands of times."""
+    a = np.asarray(a, dtype=np.float64)
+    if np.isnan(a).any():
+        return np.full(a.shape, np.nan)
+    order = np.argsort(a, kind="mergesort")
+    sa = a[order]
+    new = np.empty(len(a), dtype=bool)
+    new[:1] = True
+    np.not_equal(sa[1:], sa[:-1], out=new[1:])
+    dense = np.cumsum(new)
+    bounds = np.append(np.flatnonzero(new), len(a))
+    out = np.empty(len(a), dtype=np.float64)
+    out[order] = 0.5 * (bounds[dense] + bounds[dense - 1] + 1)
+    return out
+
+
+def _pearson(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = a - a.mean(), b - b.mean()
+    return float((a @ b) / np.sqrt((a @ a) * (b @ b)))
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float:
     if len(a) < 2 or np.all(a == a[0]) or np.all(b == b[0]):
         return float("nan")
-    ra, rb = sstats.rankdata(a), sstats.rankdata(b)
-    return float(np.corrcoef(ra, rb)[0, 1])
+    return _pearson(_rankdata(a), _rankdata(b))
 
 
 def _kendall(a: np.ndarray, b: np.ndarray) -> float:
@@ -47,12 +81,56 @@ def _kendall(a: np.ndarray, b: np.ndarray) -> float:
     return float(sstats.kendalltau(a, b, variant="b").statistic)
 
 
-def rank_metrics(proxy, truth) -> dict[str, float]:
-    """Every metric of :data:`METRICS` for one proxy against one ground truth (see the module docstring)."""
+def partial_spearman(proxy, truth, covariate) -> float:
+    """Spearman's rho of ``proxy`` and ``truth`` with ``covariate`` held fixed: the partial correlation of the
+    three rank vectors, ``(r_pt - r_pc r_tc) / sqrt((1 - r_pc^2)(1 - r_tc^2))``, which is the correlation of the
+    ranks of ``proxy`` and ``truth`` after each is residualised on the covariate's ranks. NaN where a vector is
+    constant or the covariate explains one of them completely (the parameter count as its own proxy)."""
+    p, t, c = (np.asarray(v, dtype=np.float64) for v in (proxy, truth, covariate))
+    if len(p) < 3 or any(np.all(v == v[0]) for v in (p, t, c)):
+        return float("nan")
+    rp, rt, rc = _rankdata(p), _rankdata(t), _rankdata(c)
+    r_pt, r_pc, r_tc = _pearson(rp, rt), _pearson(rp, rc), _pearson(rt, rc)
+    den = (1 - r_pc**2) * (1 - r_tc**2)
+    if den <= 1e-12:
+        return float("nan")
+    return float(np.clip((r_pt - r_pc * r_tc) / np.sqrt(den), -1.0, 1.0))
+
+
+def param_bins(n_params, bins: int = 4) -> np.ndarray:
+    """Each architecture's parameter-count bin, ``0..bins-1``: quantiles of log params (quartiles by default),
+    an architecture on an edge in the upper bin, so equal counts share a bin (a bin may then be empty)."""
+    x = np.log(np.asarray(n_params, dtype=np.float64))
+    if bins < 1:
+        raise ValueError(f"bins must be at least 1, got {bins}")
+    edges = np.quantile(x, np.linspace(0, 1, bins + 1)[1:-1]) if len(x) else np.array([])
+    return np.searchsorted(edges, x, side="right")
+
+
+def binned_spearman(proxy, truth, labels) -> tuple[float, dict[int, float]]:
+    """Spearman's rho within each bin of ``labels`` (bins of 3 or more architectures), and their mean weighted by
+    the bins' sizes (over the bins where rho is defined; NaN if none is)."""
+    p, t, b = np.asarray(proxy, dtype=np.float64), np.asarray(truth, dtype=np.float64), np.asarray(labels)
+    within: dict[int, float] = {}
+    for label in np.unique(b):
+        idx = b == label
+        within[int(label)] = _spearman(p[idx], t[idx]) if idx.sum() >= 3 else float("nan")
+    ok = [(v, int((b == k).sum())) for k, v in within.items() if math.isfinite(v)]
+    mean = float(sum(v * n for v, n in ok) / sum(n for _, n in ok)) if ok else float("nan")
+    return mean, within
+
+
+def rank_metrics(proxy, truth, *, size=None, bins=None) -> dict[str, float]:
+    """Every metric of :data:`METRICS` for one proxy against one ground truth (see the module docstring), the
+    size-controlled ones (:data:`SIZE_METRICS`) only with ``size`` (the architectures' parameter counts), within
+    ``bins`` (each architecture's bin label; default :func:`param_bins` of ``size``)."""
     p, t = np.asarray(proxy, dtype=np.float64), np.asarray(truth, dtype=np.float64)
     if p.shape != t.shape or p.ndim != 1:
         raise ValueError(f"proxy and truth must be 1-D of one length, got {p.shape} and {t.shape}")
     out = {"spearman": _spearman(p, t), "kendall": _kendall(p, t)}
+    if size is not None:
+        out["partial_spearman"] = partial_spearman(p, t, size)
+        out["spearman_binned"] = binned_spearman(p, t, param_bins(size) if bins is None else bins)[0]
     order = np.argsort(-t, kind="stable")
     for k in TOP_K:
         top = order[:k]
@@ -101,17 +179,20 @@ def seed_splits(n_seeds: int) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
     return out
 
 
-def noise_ceiling(per_seed: np.ndarray) -> Callable[[np.ndarray], dict[str, float]]:
+def noise_ceiling(per_seed: np.ndarray, *, size=None, bins=None) -> Callable[[np.ndarray], dict[str, float]]:
     """The metrics function of the noise ceiling for ``per_seed`` ground truth ``[n_archs, n_seeds]``:
-    each split's half-mean against the other half-mean, averaged over :func:`seed_splits`."""
+    each split's half-mean against the other half-mean, averaged over :func:`seed_splits` (``size`` and
+    ``bins``, per architecture, as :func:`rank_metrics` takes them)."""
     splits = seed_splits(per_seed.shape[1])
 
     def fn(index: np.ndarray) -> dict[str, float]:
         if not splits:
             return dict.fromkeys(METRICS, float("nan"))
-        rows = [rank_metrics(per_seed[index][:, list(a)].mean(1), per_seed[index][:, list(b)].mean(1))
+        sub = {} if size is None else {"size": np.asarray(size)[index],
+                                       "bins": None if bins is None else np.asarray(bins)[index]}
+        rows = [rank_metrics(per_seed[index][:, list(a)].mean(1), per_seed[index][:, list(b)].mean(1), **sub)
                 for a, b in splits]
-        return {k: float(np.mean([r[k] for r in rows])) for k in METRICS}
+        return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
 
     return fn
 

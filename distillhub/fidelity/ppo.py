@@ -8,7 +8,6 @@ and which path a task takes.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import asdict, dataclass, field, fields, make_dataclass
 from typing import TYPE_CHECKING
@@ -16,7 +15,7 @@ from typing import TYPE_CHECKING
 import torch
 
 from distillhub.distill.settings import PPOSettings
-from distillhub.errors import InvalidSettingsError, UnsupportedTaskError
+from distillhub.errors import UnsupportedTaskError
 from distillhub.learners.spec import LearnerSpec
 from distillhub.tasks import Task
 
@@ -65,20 +64,10 @@ else:
 
 class _PPOConfigMethods(_PPOFields):
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InvalidSettingsError(f"PPO setting {f.name} must be a number, got {v!r}")
-            if f.name in ("n_envs", "n_steps", "policy_epochs", "minibatch") and (not isinstance(v, int) or v < 1):
-                raise InvalidSettingsError(f"PPO setting {f.name} must be a positive integer, got {v!r}")
-        ranges = {"lr": self.lr > 0, "adam_eps": self.adam_eps > 0, "gamma": 0 <= self.gamma <= 1,
-                  "gae_lambda": 0 <= self.gae_lambda <= 1, "clip": self.clip > 0, "max_grad_norm": self.max_grad_norm > 0,
-                  "ent_coef": self.ent_coef >= 0, "vf_coef": self.vf_coef >= 0}
-        bad = [k for k, ok in ranges.items() if not ok]
-        if bad:
-            where = {"gamma": "in [0, 1]", "gae_lambda": "in [0, 1]", "ent_coef": ">= 0", "vf_coef": ">= 0"}
-            raise InvalidSettingsError("; ".join(f"PPO setting --{k.replace('_', '-')} must be {where.get(k, '> 0')}, "
-                                                 f"got {getattr(self, k)!r}" for k in bad))
+        # the rules of `distillhub rl`'s same settings: one validator for the CLI, the API and a YAML `ppo:` mapping
+        from distillhub.distill.settings import COMMON_RULES, check_fields
+
+        check_fields(self, {name: COMMON_RULES[name] for name in PPO_FIELDS})
 
     @property
     def rollout_steps(self) -> int:

@@ -13,17 +13,19 @@ from dataclasses import dataclass
 
 import torch
 
-from distillhub.errors import InvalidSpecError, UnknownNameError
+from distillhub.errors import DistillhubTypeError, InvalidSpecError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import MAX_GRID_VALUES
 
 __all__ = [
     "DISTRIBUTIONS",
     "Distribution",
+    "check_arch_grid",
     "get_distribution",
     "grid_distributions",
     "parse_arch_grid",
     "space_distribution",
+    "split_distributions",
 ]
 
 
@@ -89,9 +91,39 @@ def space_distribution(ref: str) -> Distribution:
                         f"({space.size()} architectures)")
 
 
+def split_distributions(text: str, *, flag: str = "--dist") -> list[str]:
+    """``lambda,xe,mlp(L=3,h=128,act=relu)`` as its distributions: split at the commas *between* them, not at
+    those inside a spec's parentheses; empty items are dropped. Unbalanced parentheses are refused, naming them."""
+    if not isinstance(text, str):
+        raise DistillhubTypeError(f"{flag} must be a string of comma-separated distributions, got "
+                                  f"{type(text).__name__}", argument=flag)
+    items, depth, start = [], 0, 0
+    for i, c in enumerate(text):
+        if c == "(":
+            depth += 1
+        elif c == ")":
+            depth -= 1
+            if depth < 0:
+                raise InvalidSpecError(f"{flag} `{text}`: the `)` at character {i + 1} closes no `(`")
+        elif c == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    if depth:
+        raise InvalidSpecError(f"{flag} `{text}`: a `(` is never closed; quote a spec with its commas, e.g. "
+                               f"{flag} \"mlp(L=3,h=128)\"")
+    items.append(text[start:])
+    return [item.strip() for item in items if item.strip()]
+
+
 def get_distribution(name: str) -> Distribution:
     """A registered distribution by name, a search space (``space:mlp``, ``space:my_space.yaml``; see
     :mod:`distillhub.learners.space`), or a fixed architecture from a learner spec string."""
+    if not isinstance(name, str):
+        raise DistillhubTypeError(f"a distribution is a name (lambda), a spec (mlp(L=2,h=64)) or space:NAME, got "
+                                  f"{type(name).__name__}", argument="distribution")
+    if not name.strip():
+        raise InvalidSpecError(f"the distribution name is empty; name one of {', '.join(DISTRIBUTIONS)}, a spec such "
+                               "as mlp(L=2,h=64) or space:NAME")
     if name in DISTRIBUTIONS:
         return DISTRIBUTIONS[name]
     if name.startswith("space:"):
@@ -162,16 +194,56 @@ def parse_arch_grid(text: str) -> dict[str, list[int]]:
     return grid
 
 
+def check_arch_grid(grid: object) -> dict[str, list[int]]:
+    """A grid given as a mapping (``{"L": [0, 1], "h": [32, 64]}``) checked as :func:`parse_arch_grid` checks a
+    string: axes L and h only, each a non-empty list of distinct integers (L >= 0, h >= 1), at most
+    :data:`~distillhub.limits.MAX_GRID_VALUES` of them."""
+    if isinstance(grid, str):
+        return parse_arch_grid(grid)
+    if not isinstance(grid, dict) or not grid:
+        raise InvalidSpecError(f"an architecture grid is a string such as `L=0..5,h=32..256` or a mapping "
+                               f"{{'L': [0, 1], 'h': [32, 64]}}, got {type(grid).__name__} {grid!r:.60}")
+    out: dict[str, list[int]] = {}
+    for key, values in grid.items():
+        if key not in ("L", "h"):
+            raise InvalidSpecError(f"architecture grid: unknown axis `{key!r:.40}`; axes are L and h")
+        if isinstance(values, int) and not isinstance(values, bool):
+            values = [values]
+        if not isinstance(values, (list, tuple)) or not values or any(
+                isinstance(v, bool) or not isinstance(v, int) for v in values):
+            raise InvalidSpecError(f"architecture grid axis `{key}` must be a non-empty list of integers, got "
+                                   f"{values!r:.60}")
+        if len(values) > MAX_GRID_VALUES or len(set(values)) != len(values):
+            raise InvalidSpecError(f"architecture grid axis `{key}` must hold at most {MAX_GRID_VALUES} distinct values")
+        if min(values) < (0 if key == "L" else 1):
+            raise InvalidSpecError(f"architecture grid: L must be >= 0 and h >= 1, got {key} = {min(values)}")
+        out[key] = [int(v) for v in values]
+    return out
+
+
 def grid_distributions(
     grid: dict[str, list[int]], base: LearnerSpec = LAMBDA, *, paper_rows: bool = False
 ) -> list[tuple[int, int, Distribution]]:
     """One fixed-architecture distribution per (L, h) cell of ``grid``.
 
-    With ``paper_rows`` the row label ``L`` means L + 1 hidden layers, as the paper's Table 5 counts.
+    With ``paper_rows`` the row label ``L`` means L + 1 hidden layers, as the paper's Table 5 counts. A row
+    with no hidden layer (``L = 0`` without ``paper_rows``: a single linear layer) has no width, so all its
+    cells are one architecture: they share one :class:`Distribution` (evaluated once by
+    :func:`~distillhub.evaluate.tables.evaluate_arch_grid`, shown for every ``h``), whose note says so.
     """
     cells = []
     for L in grid.get("L", [base.L]):
+        depth = L + 1 if paper_rows else L
+        shared: Distribution | None = None
         for h in grid.get("h", [base.h]):
-            spec = base.replace(L=L + 1 if paper_rows else L, h=h)
-            cells.append((L, h, Distribution(str(spec), _fixed(spec), f"every learner is {spec}")))
+            if depth == 0 and shared is not None:
+                cells.append((L, h, shared))
+                continue
+            spec = base.replace(L=depth, h=h)
+            note = ("L=0 is one linear layer with no width: one cell, evaluated once and shown for every h"
+                    if depth == 0 and len(grid.get("h", [])) > 1 else "")
+            dist = Distribution(str(spec), _fixed(spec), f"every learner is {spec}", note=note)
+            if depth == 0:
+                shared = dist
+            cells.append((L, h, dist))
     return cells

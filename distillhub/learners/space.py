@@ -29,10 +29,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from distillhub.errors import InvalidSpecError
+from distillhub.learners.cost import mlp_params
 from distillhub.learners.spec import ACTIVATION_ALIASES, LearnerSpec
+from distillhub.limits import check_memory
+from distillhub.safeload import read_yaml
 
 __all__ = ["BUILTIN_SPACES", "Choice", "Range", "SearchSpace", "load_space"]
 
@@ -148,7 +150,33 @@ class SearchSpace:
         for k, dim in dims.items():  # and so must every choice and both bounds
             for v in (dim.values if isinstance(dim, Choice) else (dim.low, dim.high)):
                 space._spec({k: v})
+        space.check_memory(where)
         return space
+
+    def largest(self) -> LearnerSpec:
+        """The space's largest architecture: the deepest ``L`` and the widest ``h`` it allows (the defaults where
+        it does not vary them)."""
+        if self.family != "mlp":
+            return self.base_spec()
+        values: dict[str, Any] = {}
+        for k in ("L", "h"):
+            dim = self.dims.get(k)
+            if dim is not None:
+                values[k] = int(max(dim.values) if isinstance(dim, Choice) else dim.high)
+        if values.get("L", LearnerSpec.L) == 0:
+            return self._spec({"L": 0})
+        return self._spec(values)
+
+    def check_memory(self, where: str = "search space") -> None:
+        """Refuse a space whose largest learner could not be held within the memory limit even on the smallest
+        task (one input, one output): its float32 weights and their gradient (``h: {low: 1, high: 10**12}`` is
+        refused here, before any learner is built)."""
+        spec = self.largest()
+        if spec.family != "mlp":
+            return
+        need = 2 * 4 * mlp_params(spec.L, spec.h, 1, 1)
+        check_memory(need, f"{where}: its largest learner {spec}, even on a task of one input and one output,",
+                     fix="lower the high bounds of L and h")
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "family": self.family}
@@ -227,10 +255,13 @@ class SearchSpace:
         rest = math.prod(d.size() for k, d in self.dims.items() if k not in ("L", *_DEPTH_ONLY))
         deep = math.prod(d.size() for k, d in self.dims.items() if k in _DEPTH_ONLY)
         depths = self.dims["L"]
-        values = depths.values if isinstance(depths, Choice) else range(int(depths.low), int(depths.high) + 1)
         if isinstance(depths, Range) and not depths.integer:
             return math.inf
-        return sum(rest * (1 if L == 0 else deep) for L in set(values))
+        if isinstance(depths, Choice):  # counted without building a range of depths (L may reach 10^9)
+            shallow, count = int(0 in depths.values), len(set(depths.values))
+        else:
+            shallow, count = int(depths.low <= 0 <= depths.high), int(depths.high) - int(depths.low) + 1
+        return rest * (shallow + (count - shallow) * deep)
 
     def __contains__(self, spec: LearnerSpec) -> bool:
         if spec.family != self.family:
@@ -255,6 +286,10 @@ def _dimension(key: str, value: Any, where: str) -> Choice | Range:
             raise InvalidSpecError(f"{label}: a range is {{low: ..., high: ...}} with optional `log: true`"
                                    + (f" (unknown key(s) {', '.join(extra)})" if extra else ""))
         low, high, log = value["low"], value["high"], value.get("log", False)
+        for v in (low, high):
+            if isinstance(v, str) and _number_text(v):
+                raise InvalidSpecError(f"{label}: `{v}` is text to YAML (it reads 1e12 as a string; 1.0e+12 is a float): "
+                                       f"write the bound as {'an integer such as 1000000' if key in _INT_FIELDS else 'a number such as 0.5'}")
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (low, high)):
             raise InvalidSpecError(f"{label}: low and high must be finite numbers, got {low!r} and {high!r}")
         if not isinstance(log, bool):
@@ -280,6 +315,14 @@ def _dimension(key: str, value: Any, where: str) -> Choice | Range:
     return Choice(tuple(values))
 
 
+def _number_text(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def load_space(ref: str | os.PathLike | dict | SearchSpace) -> SearchSpace:
     """A space by built-in name (``mlp``, ``nature-cnn``), YAML file, or mapping."""
     if isinstance(ref, SearchSpace):
@@ -290,13 +333,10 @@ def load_space(ref: str | os.PathLike | dict | SearchSpace) -> SearchSpace:
     if text in BUILTIN_SPACES:
         return SearchSpace.from_dict(BUILTIN_SPACES[text], where=f"built-in space `{text}`")
     path = Path(text).expanduser()
-    if path.suffix in (".yaml", ".yml", ".json") or path.exists():
-        if not path.is_file():
+    if path.suffix in (".yaml", ".yml", ".json") or path.exists() or path.is_symlink():
+        if not (path.exists() or path.is_symlink()):
             raise InvalidSpecError(f"search space file {path} not found; built-in spaces: {', '.join(BUILTIN_SPACES)}")
-        try:
-            data = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise InvalidSpecError(f"search space {path}: not valid YAML ({exc.__class__.__name__})") from None
+        data = read_yaml(path, what=f"search space {path}", kind="search space", error=InvalidSpecError)
         if isinstance(data, dict) and "space" in data and isinstance(data["space"], dict):
             data = data["space"]  # a definition that embeds its space
         space = SearchSpace.from_dict(data, where=f"search space {path}")

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, replace
 from itertools import pairwise
 from typing import Any
 
-from distillhub.errors import InvalidSpecError
+from distillhub.errors import DistillhubTypeError, InvalidSpecError
 
 __all__ = [
     "ACTIVATIONS",
@@ -89,7 +89,8 @@ class LearnerSpec:
             raise InvalidSpecError(f"unknown initialisation `{self.init}`; known: {', '.join(INITS)}")
         for key in ("gain", "out_gain"):
             value = getattr(self, key)
-            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if value is not None and (isinstance(value, bool) or not (
+                    isinstance(value, (int, float)) and math.isfinite(value) and value > 0)):
                 raise InvalidSpecError(f"learner {key} must be a finite positive number, got {value!r}")
 
     @property
@@ -140,17 +141,27 @@ class LearnerSpec:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LearnerSpec:
+        if not isinstance(d, dict):
+            raise DistillhubTypeError(f"a learner spec mapping must be a dict such as {{'L': 2, 'h': 64}}, got "
+                                      f"{type(d).__name__}", argument="spec")
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
-            raise InvalidSpecError(f"unknown learner spec field(s): {', '.join(sorted(unknown))}")
+            raise InvalidSpecError(f"unknown learner spec field(s): {', '.join(sorted(map(str, unknown)))} "
+                                   f"(known: {', '.join(cls.__dataclass_fields__)})")
         return cls(**d)
 
     @classmethod
     def parse(cls, text: str) -> LearnerSpec:
-        """Parse ``mlp(L=2,h=64,act=tanh,init=orthogonal,gain=1)``; omitted fields take defaults."""
+        """Parse ``mlp(L=2,h=64,act=tanh,init=orthogonal,gain=1)``; omitted fields take defaults. A malformed
+        spec is refused naming what is wrong: the unclosed parenthesis, the unknown field, the bad value."""
+        if not isinstance(text, str):
+            raise DistillhubTypeError(f"a learner spec must be a string such as `mlp(L=2,h=64)`, got "
+                                      f"{type(text).__name__}", argument="spec")
         m = _SPEC_RE.match(text)
-        if not m:
-            raise InvalidSpecError(f"malformed learner spec `{text}`: expected e.g. `mlp(L=2,h=64,act=tanh)`")
+        problem = _what_is_malformed(text)
+        if not m or problem:
+            raise InvalidSpecError(f"malformed learner spec `{text}`: {problem or 'not family(key=value,...)'}; "
+                                   "expected e.g. `mlp(L=2,h=64,act=tanh)`")
         kwargs: dict[str, Any] = {"family": m.group(1)}
         body = m.group(2).strip()
         for item in (p.strip() for p in body.split(",")) if body else []:
@@ -160,6 +171,8 @@ class LearnerSpec:
             key, value = key.strip(), value.strip()
             if not sep or not value:
                 raise InvalidSpecError(f"malformed learner spec `{text}`: `{item}` is not key=value")
+            if key in kwargs:
+                raise InvalidSpecError(f"learner spec `{text}`: field `{key}` is given twice")
             if key in ("L", "h") and kwargs["family"] == "nature_cnn":
                 raise InvalidSpecError(f"learner spec `{text}`: a nature_cnn has alpha_a's fixed shape; drop `{key}`")
             if key in ("L", "h"):
@@ -176,7 +189,32 @@ class LearnerSpec:
                 kwargs[key] = value
             else:
                 raise InvalidSpecError(f"learner spec `{text}`: unknown field `{key}` (known: L, h, act, init, gain, out_gain)")
-        return cls(**kwargs)
+        try:
+            return cls(**kwargs)
+        except InvalidSpecError as exc:  # the field's own message, saying which spec it is in
+            raise InvalidSpecError(f"learner spec `{text}`: {exc}") from None
 
     def replace(self, **changes: Any) -> LearnerSpec:
         return replace(self, **changes)
+
+
+def _what_is_malformed(text: str) -> str | None:
+    """Why ``text`` does not read as ``family(key=value,...)``, in a few words (None: its parentheses are fine)."""
+    depth = most = groups = 0
+    for c in text:
+        groups += c == "(" and depth == 0
+        depth += {"(": 1, ")": -1}.get(c, 0)
+        most = max(most, depth)
+        if depth < 0:
+            return "a `)` closes no `(`"
+    if depth > 0:
+        return "a `(` is never closed"
+    if "(" not in text:
+        return "no `(...)` after the family name"
+    if most > 1:
+        return "a field's value holds parentheses (values are names and numbers)"
+    if not re.match(r"^\s*\w+\s*\(", text):
+        return "it must start with the family name (mlp or nature_cnn)"
+    if groups > 1 or not text.rstrip().endswith(")"):
+        return "text after the closing `)`"
+    return None

@@ -31,14 +31,17 @@ __all__ = [
     "cache_root",
     "cached_entries",
     "clean_stale_staging",
+    "entries_of",
     "entry_dir",
     "entry_lock",
     "install",
     "read_meta",
+    "remove_entry",
     "staging",
 ]
 
 META_FILE = ".distillhub-pull.json"
+MAX_RECORD_BYTES = 1 << 16  # a pull record is a few hundred bytes
 LEGACY_STAGING_AGE_S = 3600.0  # `tmp/pull-*` folders of distillhub 0.1.0, which staged without a lock
 
 
@@ -119,12 +122,17 @@ def clean_stale_staging(name: str | None = None, *, held: bool = False, keep: Pa
             removed += _remove_all(root, keep)
             continue
         lock = _lock_path(ns, short)
-        lock.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            lock.parent.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
         try:
             with FileLock(str(lock), timeout=0):
                 removed += _remove_all(root, keep)
         except Timeout:
             continue  # a pull of this entry is running: its staging is live
+        except OSError:
+            continue  # its lock is not a file that can be locked (a folder in its place): leave its staging alone
     if name is None:
         now = time.time()
         for p in sorted(tmp.glob("pull-*")):
@@ -170,15 +178,43 @@ def install(folder: Path, dest: Path, meta: dict[str, Any]) -> Path:
 
 
 def read_meta(entry: Path) -> dict[str, Any]:
+    """How an entry was pulled (its record), or ``{}`` where the record is missing or unreadable (a FIFO,
+    a huge or malformed file: it is only ever informative)."""
+    from distillhub.errors import DistillhubError
+    from distillhub.safeload import read_json
+
     try:
-        return json.loads((entry / META_FILE).read_text())
-    except (OSError, ValueError):
+        meta = read_json(entry / META_FILE, kind="pull record", max_bytes=MAX_RECORD_BYTES)
+    except DistillhubError:
         return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def entries_of(base: Path) -> list[Path]:
+    """The revision entries under one dataset's folder ``base``: folders, links to them, and whatever else
+    stands where an entry belongs (a file, a FIFO, a broken link), so that it can be reported or removed."""
+    try:
+        return sorted(base.iterdir()) if base.is_dir() else []
+    except OSError:
+        return []
 
 
 def cached_entries() -> list[Path]:
-    """Every entry folder of the cache, including broken ones (``verify`` reports what is wrong with them)."""
+    """Every entry of the cache, including broken ones (``verify`` reports what is wrong with them): a
+    symbolic link to an entry folder counts, since ``pull`` and ``eval`` use it."""
     root = cache_root() / "datasets"
     if not root.is_dir():
         return []
-    return sorted(p for p in root.glob("*/*/*") if p.is_dir() and not p.is_symlink())
+    try:
+        return sorted(root.glob("*/*/*"))
+    except OSError:
+        return []
+
+
+def remove_entry(entry: Path) -> None:
+    """Delete one cache entry: a folder with what it holds, or a link (never what a link points to) or a
+    file standing where an entry belongs."""
+    if entry.is_dir() and not entry.is_symlink():
+        shutil.rmtree(entry)
+    else:
+        entry.unlink(missing_ok=True)

@@ -19,7 +19,7 @@ from typing import Any
 import torch
 
 from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
-from distillhub.card import parse_card
+from distillhub.card import parse_card, read_card_text
 from distillhub.dataset import Dataset
 from distillhub.errors import (
     DatasetNotFoundError,
@@ -31,6 +31,7 @@ from distillhub.errors import (
 from distillhub.families import get_family
 from distillhub.families.atari import ATARI_ACTIONS
 from distillhub.families.mujoco import MUJOCO_V4
+from distillhub.registry.names import check_dataset_name
 from distillhub.tasks import Task, parse_task
 
 __all__ = ["LEGACY_SUFFIXES", "import_legacy", "known_upstream", "safe_torch_load", "save_imported"]
@@ -57,6 +58,7 @@ def safe_torch_load(path: str | os.PathLike) -> dict[str, torch.Tensor]:
         raise DatasetNotFoundError(f"no such file: {path}", name=str(path))
     if problem is not None:
         raise InvalidDatasetError(f"{path} {problem}: pass the .pt file itself", field="file")
+    _check_file_memory(path)
     try:
         with warnings.catch_warnings():  # what torch says about odd storages (quantized, typed) is not for the user
             warnings.simplefilter("ignore")
@@ -96,6 +98,21 @@ def safe_torch_load(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     return flat
 
 
+def _check_file_memory(path: Path) -> None:
+    """Refuse a file that ``torch.load`` could not read within the memory limit, before it reads it: its size
+    on disk, or for a zip archive (``torch.save``'s format) the sizes its members declare uncompressed."""
+    from distillhub.limits import check_memory, format_bytes
+
+    need = path.stat().st_size
+    try:
+        with zipfile.ZipFile(path) as zf:
+            need = max(need, sum(info.file_size for info in zf.infolist()))
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError):
+        pass  # not a zip (the old torch format) or a broken one that torch.load names below
+    check_memory(need, f"reading {path} ({format_bytes(need)} of tensors)",
+                 fix="no distilled dataset is that large; raise --memory-limit if this one really is")
+
+
 def _check_plain_tensor(path: Path, key: str, t: torch.Tensor) -> None:
     """Only dense, real tensors that hold their values: a sparse, quantized, nested or meta tensor, or
     a complex one (whose imaginary part a conversion to float32 would silently drop), is refused."""
@@ -114,7 +131,7 @@ def _check_declared_size(path: Path, flat: dict[str, torch.Tensor]) -> None:
 
     if not flat:
         return
-    need = sum(t.numel() * 4 for t in flat.values())
+    need = 2 * sum(t.numel() * 4 for t in flat.values())  # as float32, and the copies a conversion makes
     key = max(flat, key=lambda k: flat[k].numel())
     check_memory(need, f"{path} (its tensor `{key}` of shape {list(flat[key].shape)}, as float32)",
                  fix="no distilled dataset is that large; raise the limit if this one really is")
@@ -139,6 +156,8 @@ def _check_instances(path: Path, raw: dict[str, torch.Tensor], xk: str, yk: str,
     if lr.numel() != 1:
         raise InvalidDatasetError(f"{path}: `{lrk}` must be one number (the learned inner learning rate), got shape "
                                   f"{list(lr.shape)}", field=lrk)
+    if lr.dtype == torch.bool:
+        raise InvalidDatasetError(f"{path}: `{lrk}` is a boolean, not a learning rate", field=lrk)
 
 
 def _game_from_path(path: str | None) -> str | None:
@@ -192,6 +211,45 @@ ENCODER_SHAPES = {
 }
 
 
+def _upstream_level(upstream_path: str | None) -> int | None:
+    """The encoder level of an authors' Atari file from its upstream folder (``Atari/Centipede/l3/...`` -> 3,
+    ``.../fulldistill/...`` -> 0), or None where the path does not say."""
+    parts = Path(upstream_path or "").parts
+    if len(parts) < 4 or parts[0] != "Atari":
+        return None
+    if parts[2] == "fulldistill":
+        return 0
+    return int(parts[2][1:]) if parts[2][:1] == "l" and parts[2][1:].isdigit() else None
+
+
+def _check_upstream_level(path: Path, upstream: dict[str, Any] | None, encoder: str | os.PathLike | None) -> None:
+    """A file recognised by sha256 as one of the authors' encoder-level distillers needs its encoder: without
+    it the set would be imported (and named) as a full distillation, which it is not; a full-distillation
+    file takes none; an encoder recognised as another folder's is refused."""
+    level = _upstream_level((upstream or {}).get("path"))
+    if level is None or upstream is None:
+        return
+    folder = str(Path(upstream["path"]).parent)
+    if encoder is None and level:
+        pair = next((v["path"] for v in _upstream_table().values()
+                     if str(Path(v["path"]).parent) == folder and Path(v["path"]).name.startswith("encoder")), None)
+        fix = (f"pass its encoder with --encoder (the authors' {pair})" if pair else
+               "the authors published no encoder file for it, so it cannot be imported")
+        raise InvalidDatasetError(f"{path} is the authors' level-{level} distiller {upstream['path']}, distilled for "
+                                  f"learners on top of a {level}-layer encoder; without that encoder it would be "
+                                  f"imported as a full distillation, which it is not: {fix}", field="encoder")
+    if encoder is not None and level == 0:
+        raise InvalidDatasetError(f"{path} is the authors' full-distillation file {upstream['path']}; it takes no "
+                                  "--encoder", field="encoder")
+    if encoder is not None:
+        enc_path = Path(encoder)
+        if file_problem(enc_path) is None:
+            enc_up = known_upstream(sha256_file(enc_path))
+            if enc_up is not None and str(Path(enc_up["path"]).parent) != folder:
+                raise InvalidDatasetError(f"{enc_path} is the authors' {enc_up['path']}, which does not go with "
+                                          f"{upstream['path']}: pass the encoder_sd.pt of {folder}", field="encoder")
+
+
 def import_legacy(
     path: str | os.PathLike,
     *,
@@ -209,10 +267,13 @@ def import_legacy(
     authors' published ones, from their upstream path) unless given; when given they are checked.
     Provenance (source path, sha256, upstream URL) is recorded in the card.
     """
+    if name is not None:
+        check_dataset_name(name, what="the dataset name (--name)")
     path = Path(path)
     raw = safe_torch_load(path)
     digest = sha256_file(path)
     upstream = known_upstream(digest)
+    _check_upstream_level(path, upstream, encoder)
     hint = _game_from_path((upstream or {}).get("path"))
     task = parse_task(task) if isinstance(task, str) else task
     extras: dict[str, torch.Tensor] = {}
@@ -322,8 +383,8 @@ def _import_target_problem(out: Path, force: bool) -> str | None:
         return (f"--force replaces only a distillhub dataset, and {card} {file_problem(card)}: "
                 "pass -o a new or empty folder")
     try:
-        parse_card(card.read_text(encoding="utf-8"), source=str(card))
-    except (DistillhubError, OSError, UnicodeDecodeError):
+        parse_card(read_card_text(card), source=str(card))
+    except DistillhubError:
         return (f"{card} is not a distillhub dataset card: refusing to overwrite it, even with --force; "
                 "pass -o a new or empty folder")
     tensors = out / TENSORS_FILE

@@ -15,9 +15,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from distillhub.card import parse_card
-from distillhub.errors import ChecksumError, DatasetNotFoundError, DistillhubError
+from distillhub.errors import (
+    ChecksumError,
+    DatasetNotFoundError,
+    DistillhubError,
+    InvalidDatasetError,
+    InvalidNameError,
+    path_kind,
+)
 from distillhub.registry import cache
-from distillhub.registry.index import IndexEntry, load_index, parse_ref, resolve
+from distillhub.registry.index import IndexEntry, load_index, resolve
+from distillhub.registry.names import parse_dataset_ref
 from distillhub.registry.sources import HfRepoSource, Source, mirror_dir, offline, source_for
 from distillhub.registry.sources.hf import hf_endpoint, hf_error, parse_hf
 
@@ -26,7 +34,18 @@ if TYPE_CHECKING:
 
     from distillhub.dataset import Dataset
 
-__all__ = ["cached_path", "list_datasets", "open_source", "pull", "push", "remove", "search", "show", "verify"]
+__all__ = ["cached_path", "dataset_tags", "list_datasets", "open_source", "pull", "push", "remove", "search", "show", "verify"]
+
+
+def dataset_tags(meta: dict[str, Any]) -> list[str]:
+    """A card's tags, with its task's family (``atari``, ``mujoco``, ``cartpole``) and name always among them:
+    ``list --tag atari`` finds every Atari set whatever its card lists."""
+    tags = [str(t) for t in meta.get("tags") or []]
+    task = meta.get("task") or {}
+    for derived in (task.get("family"), task.get("name")):
+        if isinstance(derived, str) and derived and derived not in tags:
+            tags.append(derived)
+    return tags
 
 
 def _lambda_score(meta: dict[str, Any]) -> str:
@@ -37,11 +56,10 @@ def _lambda_score(meta: dict[str, Any]) -> str:
 def open_source(name: str, index: dict[str, IndexEntry] | None = None) -> tuple[Source, str | None]:
     """The source of a registered name (``name@rev`` too) or of an ``hf://org/repo@rev`` reference,
     and the revision the name pins (None: the index's, or for ``hf://`` the repo's current one)."""
-    if name.startswith("hf://"):
-        repo, rev = parse_hf(name)
-        return HfRepoSource(repo), rev
-    ref, rev = parse_ref(name)
-    return source_for(resolve(ref, index)), rev
+    ref = parse_dataset_ref(name)
+    if ref.hf:
+        return HfRepoSource(ref.repo), ref.revision
+    return source_for(resolve(ref.name, index)), ref.revision
 
 
 def cached_path(entry: IndexEntry, revision: str | None = None) -> Path | None:
@@ -63,11 +81,11 @@ def list_datasets(*, task: str | None = None, k: int | None = None, namespace: s
             continue
         if namespace and name.split("/", 1)[0] != namespace:
             continue
-        if tag and tag not in (m.get("tags") or []):
+        if tag and tag not in dataset_tags(m):
             continue
         rows.append({"name": name, "task": m["task"].get("name"), "k": m["k"], "encoder_level": m["encoder"].get("level", 0),
                      "source": e.source["kind"], "cached": cached_path(e) is not None, "lambda": _lambda_score(m),
-                     "tags": ",".join(m.get("tags") or [])})
+                     "tags": ",".join(dataset_tags(m))})
     return pd.DataFrame(rows, columns=["name", "task", "k", "encoder_level", "source", "cached", "lambda", "tags"])
 
 
@@ -78,7 +96,7 @@ def search(text: str) -> pd.DataFrame:
     for name, e in load_index().items():
         m = e.card.meta
         hay = " ".join([name, str(m["task"].get("name")), str(m["task"].get("env_id")), m.get("description") or "",
-                        " ".join(m.get("tags") or [])]).lower()
+                        " ".join(dataset_tags(m))]).lower()
         if needle in hay:
             hits.append(name)
     full = list_datasets()
@@ -87,9 +105,14 @@ def search(text: str) -> pd.DataFrame:
 
 def show(name: str) -> dict[str, Any]:
     """The card of a registered dataset: ``{"meta", "body", "cached_path", "card_path"}``."""
-    ref, rev = parse_ref(name)
-    entry = resolve(ref)
+    ref = parse_dataset_ref(name)
+    if ref.hf:
+        raise InvalidNameError(f"show takes a registered name; `{name}` is a Hugging Face repo: `distillhub pull "
+                               f"{name}` then `distillhub show` its folder with --plot, or read its card on the Hub",
+                               name=name)
+    entry = resolve(ref.name)
     source = source_for(entry)
+    rev = ref.revision
     source.check_revision(rev, name)
     path = source.cached(rev)
     return {"meta": entry.card.meta, "body": entry.card.body, "cached_path": str(path) if path else None,
@@ -151,17 +174,26 @@ def _load_cached(dest: Path, pin: str | None, label: str) -> Dataset:
             raise ChecksumError(str(dest / TENSORS_FILE), pin, actual, message=(
                 f"the cached copy of {label} ({dest / TENSORS_FILE}) has sha256 {actual}, but the index pins "
                 f"{pin}: it was changed after it was pulled; `distillhub pull --force {label}` fetches it again"))
-    return Dataset.load(dest)
+    try:
+        return Dataset.load(dest)
+    except InvalidDatasetError as exc:  # a cache entry broken since it was pulled (its card lost, a file swapped)
+        raise InvalidDatasetError(f"the cached copy of {label} is broken ({exc}); `distillhub pull --force {label}` "
+                                  "fetches it again", field=exc.field) from None
 
 
 # ---------------------------------------------------------------------------------------------- verify / rm
 def verify(names: list[str] | None = None) -> pd.DataFrame:
     """Re-hash cached datasets (all, or those named) against the index's pins (an entry's own card
     for ``hf://`` repos outside the index). Staging folders left by killed pulls are removed first;
-    the result's ``attrs["stale_staging"]`` lists them."""
+    the result's ``attrs["stale_staging"]`` lists them.
+
+    Every entry the cache holds is reported, also one that is a symbolic link (``pull`` and ``eval`` use
+    it) or something other than a folder; an entry is ok only when its tensors hash to the pin and its
+    card is there, readable, and pins the same tensors. Nothing is opened before its type is checked, so a
+    FIFO or a device in an entry is reported, never read."""
     import pandas as pd
 
-    from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
+    from distillhub.artifact import TENSORS_FILE, sha256_file
 
     index = load_index()
     stale = cache.clean_stale_staging()
@@ -170,9 +202,18 @@ def verify(names: list[str] | None = None) -> pd.DataFrame:
     if names:
         wanted = []
         for n in names:
-            ref, rev = parse_ref(n)
-            e = resolve(ref, index)
+            ref = parse_dataset_ref(n)
+            if ref.hf:
+                source, rev = open_source(n, index)
+                hits = [p for p in entries if p.parent == cache.entry_dir(source.key, "x").parent
+                        and (rev is None or p.name == cache.entry_dir(source.key, rev).name)]
+                if not hits:
+                    raise DatasetNotFoundError(f"{n} is not cached; `distillhub pull {n}` first", name=n)
+                wanted += hits
+                continue
+            e = resolve(ref.name, index)
             source = source_for(e)
+            rev = ref.revision
             source.check_revision(rev, n)
             if not source.in_cache:  # bundled datasets live in the package, not the cache: verify in place
                 p = _in_place(source, e.name)
@@ -189,27 +230,45 @@ def verify(names: list[str] | None = None) -> pd.DataFrame:
     for p in entries:
         name = f"{p.parent.parent.name}/{p.parent.name}"  # from the path: the entry's own record could be edited
         idx = index.get(name)
-        expected: str | None = None
-        actual: str | None = None
-        ok = False
-        problem = file_problem(p / TENSORS_FILE)
-        try:
-            if problem is not None:
-                raise DistillhubError(f"{TENSORS_FILE} {problem}")
-            if idx is not None:
-                expected = idx.card.meta["sha256"]
-            else:
-                card = parse_card((p / CARD_FILE).read_text(encoding="utf-8"), source=str(p / CARD_FILE))
-                expected = card.meta.get("sha256")
-            actual = sha256_file(p / TENSORS_FILE)
-            ok = expected == actual
-        except (DistillhubError, OSError, UnicodeDecodeError) as exc:
-            actual = f"unreadable: {exc}"
-        rows.append({"name": idx.name if idx is not None else cache.read_meta(p).get("name", name), "revision": p.name,
+        expected, actual, ok = _verify_entry(p, idx.card.meta["sha256"] if idx is not None else None)
+        rows.append({"name": idx.name if idx is not None else _recorded_name(p, name), "revision": p.name,
                      "ok": ok, "expected": expected, "actual": actual, "path": str(p)})
     df = pd.DataFrame(rows, columns=["name", "revision", "ok", "expected", "actual", "path"])
     df.attrs["stale_staging"] = [str(p) for p in stale]
     return df
+
+
+def _recorded_name(entry: Path, fallback: str) -> str:
+    if not entry.is_dir():
+        return fallback
+    recorded = cache.read_meta(entry).get("name")
+    return recorded if isinstance(recorded, str) and recorded else fallback
+
+
+def _verify_entry(entry: Path, pin: str | None) -> tuple[str | None, str, bool]:
+    """(expected sha256, what was found, ok) for one cache entry; ``pin`` is the index's (None: the entry's
+    own card pins its tensors). ``expected`` is None where the entry is broken (what was found says why)."""
+    from distillhub.artifact import CARD_FILE, TENSORS_FILE, file_problem, sha256_file
+    from distillhub.card import read_card_text
+
+    try:
+        if not entry.is_dir():
+            raise DistillhubError(f"the entry is {path_kind(entry)}, not a folder")
+        for file in (TENSORS_FILE, CARD_FILE):
+            problem = file_problem(entry / file)
+            if problem is not None:
+                raise DistillhubError(f"{file} {problem}")
+        card = parse_card(read_card_text(entry / CARD_FILE), source=str(entry / CARD_FILE))
+        own = card.meta.get("sha256")
+        expected = pin or own
+        if not isinstance(expected, str):
+            raise DistillhubError(f"{CARD_FILE} pins no sha256 and the index has no card for it")
+        actual = sha256_file(entry / TENSORS_FILE)
+    except (DistillhubError, OSError) as exc:
+        return None, f"unreadable: {exc}", False
+    if actual == expected and own not in (None, actual):
+        return None, f"unreadable: {CARD_FILE} pins sha256 {own}, not its {TENSORS_FILE} ({actual})", False
+    return expected, actual, actual == expected
 
 
 def remove(name: str) -> list[Path]:
@@ -217,14 +276,14 @@ def remove(name: str) -> list[Path]:
     source, rev = open_source(name)
     key = source.key
     base = cache.entry_dir(key, "x").parent
+    wanted = None if rev is None else cache.entry_dir(key, rev).name
     with cache.entry_lock(key):
         cache.clean_stale_staging(key, held=True)
-        targets = [p for p in sorted(base.glob("*")) if p.is_dir() and (rev is None or p.name == rev)] \
-            if base.is_dir() else []
+        targets = [p for p in cache.entries_of(base) if wanted is None or p.name == wanted]
         if not targets:
             raise DatasetNotFoundError(f"{name} is not cached", name=name)
         for p in targets:
-            shutil.rmtree(p)
+            cache.remove_entry(p)
     return targets
 
 
@@ -232,12 +291,14 @@ def remove(name: str) -> list[Path]:
 def push(path: str | os.PathLike, to: str, *, token: str | None = None, message: str | None = None,
          private: bool = False) -> tuple[str, str]:
     """Publish a dataset folder to a Hugging Face dataset repo; returns (repo, pinned commit)."""
-    if not to.startswith("hf://"):
-        raise DistillhubError(f"--to must be hf://org/repo, got `{to}`")
+    if not isinstance(to, str) or not to.startswith("hf://"):
+        raise InvalidNameError(f"--to must be hf://org/repo, got `{to}`", name=str(to))
     from distillhub.artifact import CARD_FILE, TENSORS_FILE
     from distillhub.dataset import Dataset
 
-    repo, _ = parse_hf(to)
+    repo, rev = parse_hf(to)
+    if rev is not None:
+        raise InvalidNameError(f"--to `{to}` pins a revision; a push makes a new one: write hf://{repo}", name=to)
     folder = Path(path)
     ds = Dataset.load(folder)  # only valid artifacts are published
     if offline():

@@ -250,6 +250,9 @@ def _resolve_study_name(name: str, known: set[str]) -> str | None:
 
 
 # ---------------------------------------------------------------------------------------------- results
+RETURN_TARGET = "return at budget"
+
+
 def _studies(results: Path | None, known: set[str], warnings: list[str]) -> dict[str, list[FidelityStudy]]:
     out: dict[str, list[FidelityStudy]] = {}
     if results is None:
@@ -263,8 +266,9 @@ def _studies(results: Path | None, known: set[str], warnings: list[str]) -> dict
         if not isinstance(rows, list):
             continue
         by_dataset: dict[str, list[dict[str, Any]]] = {}
-        for r in rows:
-            if isinstance(r, dict) and isinstance(r.get("dataset"), str):
+        for r in rows:  # of a study's two targets the card shows the return at the budget (its page shows both)
+            if (isinstance(r, dict) and isinstance(r.get("dataset"), str)
+                    and r.get("target", RETURN_TARGET) == RETURN_TARGET):
                 by_dataset.setdefault(r["dataset"], []).append(r)
         for ds, ds_rows in by_dataset.items():
             name = _resolve_study_name(ds, known)

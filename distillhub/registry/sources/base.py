@@ -26,7 +26,7 @@ from distillhub.registry import cache
 if TYPE_CHECKING:
     from distillhub.registry.entry import IndexEntry
 
-__all__ = ["CardSource", "Source", "Target"]
+__all__ = ["CardSource", "Source", "Target", "unknown_revision"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,15 @@ class Source(Protocol):
         ...
 
 
+def unknown_revision(name: str, version: str, revision: str, asked: str, *, pinned: str | None = None,
+                     where: str = "in the index") -> DatasetNotFoundError:
+    """The error for ``name@revision`` where only ``version`` (and the ``pinned`` revision) exists: what
+    ``pull`` says, and what every other command that takes a pinned name says with it."""
+    have = f"version {version}" + (f" (revision {pinned})" if pinned and pinned != version else "")
+    return DatasetNotFoundError(f"{name} has {have} {where}, not `{revision}`; use {name} or {name}@{version}",
+                                name=asked)
+
+
 def check_tensors(art: Path, sha: str, label: str) -> None:
     """Raise :class:`ChecksumError` unless ``art``'s dataset.safetensors hashes to ``sha``."""
     from distillhub.artifact import TENSORS_FILE, sha256_file
@@ -103,6 +112,7 @@ class CardSource(ABC):
 
     kind: ClassVar[str]
     required: ClassVar[tuple[str, ...]] = ()  # the fields of ``source`` a card must give
+    strings: ClassVar[tuple[str, ...]] = ()  # those of them that must be non-empty strings
     in_cache: ClassVar[bool] = True
 
     def __init__(self, entry: IndexEntry) -> None:
@@ -117,6 +127,9 @@ class CardSource(ABC):
         for key in cls.required:
             if key not in src:
                 raise InvalidDatasetError(f"{where}: missing required field `source.{key}`", field=f"source.{key}")
+            if key in cls.strings and not (isinstance(src[key], str) and src[key].strip() and "\0" not in src[key]):
+                raise InvalidDatasetError(f"{where}: field `source.{key}` must be a non-empty string",
+                                          field=f"source.{key}")
 
     def knows(self, revision: str) -> bool:
         """Whether ``name@revision`` names what the index pins: its version, or its pinned revision."""
@@ -127,9 +140,7 @@ class CardSource(ABC):
         if revision is None or self.knows(revision):
             return
         e = self.entry
-        pinned = f"version {e.version}" + (f" (revision {e.revision})" if e.revision != e.version else "")
-        raise DatasetNotFoundError(f"{e.name} has {pinned} in the index, not `{revision}`; "
-                                   f"use {e.name} or {e.name}@{e.version}", name=asked)
+        raise unknown_revision(e.name, e.version, revision, asked, pinned=e.revision)
 
     def resolve(self, revision: str | None, asked: str) -> Target:
         self.check_revision(revision, asked)

@@ -15,6 +15,7 @@ class FolderSource(CardSource):
 
     kind = "folder"
     required = ("path",)
+    strings = ("path",)
 
     def folder(self) -> Path:
         path = Path(self.spec["path"]).expanduser()

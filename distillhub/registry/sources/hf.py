@@ -23,8 +23,10 @@ from distillhub.errors import (
     DatasetNotFoundError,
     DistillhubError,
     InvalidDatasetError,
+    InvalidNameError,
     SourceUnavailableError,
 )
+from distillhub.registry.names import HF_SCHEME, parse_dataset_ref
 from distillhub.registry.sources.base import CardSource, Target, cache_entry, check_tensors
 from distillhub.registry.sources.transfer import copy_verified, offline
 
@@ -34,12 +36,13 @@ _REV = re.compile(r"^[0-9a-f]{40}$")
 
 
 def parse_hf(ref: str) -> tuple[str, str | None]:
-    """``hf://org/repo[@rev]`` -> (``org/repo``, rev)."""
-    body = ref[len("hf://"):]
-    repo, _, rev = body.partition("@")
-    if repo.count("/") != 1 or not all(repo.split("/")):
-        raise DistillhubError(f"malformed Hugging Face reference `{ref}`: expected hf://org/repo or hf://org/repo@revision")
-    return repo, rev or None
+    """``hf://org/repo[@rev]`` -> (``org/repo``, rev), by the one name parser
+    (:func:`distillhub.registry.names.parse_dataset_ref`): ``hf://org/repo@`` or ``hf://a/b/c`` is refused."""
+    parsed = parse_dataset_ref(ref, what="Hugging Face reference")
+    if not parsed.hf:
+        raise InvalidNameError(f"Hugging Face reference `{ref}` must start with {HF_SCHEME}: expected hf://org/repo or "
+                               "hf://org/repo@revision", name=ref)
+    return parsed.repo, parsed.revision
 
 
 def hf_endpoint() -> str | None:
@@ -118,7 +121,13 @@ def download_artifact(repo: str, revision: str | None, art: Path, sha: str | Non
     commit = hf_download(repo, TENSORS_FILE, art / TENSORS_FILE, sha, revision=revision)
     pinned = commit or revision  # the card and picture of the very commit the tensors came from
     hf_download(repo, CARD_FILE, art / CARD_FILE, None, revision=pinned)
-    if f"]({PREVIEW_FILE})" in (art / CARD_FILE).read_text(encoding="utf-8", errors="replace"):
+    from distillhub.safeload import read_bytes
+
+    try:  # a card too large or not a file is named when the artifact is verified; here it only has no picture
+        embeds = f"]({PREVIEW_FILE})".encode() in read_bytes(art / CARD_FILE, kind="dataset card")
+    except DistillhubError:
+        embeds = False
+    if embeds:
         try:
             hf_download(repo, PREVIEW_FILE, art / PREVIEW_FILE, None, revision=pinned)
         except (DatasetNotFoundError, SourceUnavailableError):  # a picture the repo lacks or that is out of reach:
@@ -135,6 +144,7 @@ class HfSource(CardSource):
 
     kind = "hf"
     required = ("repo", "revision")
+    strings = ("repo",)
 
     @classmethod
     def check_card(cls, src: dict[str, Any], where: str) -> None:
@@ -142,6 +152,10 @@ class HfSource(CardSource):
         if not _REV.match(str(src["revision"])):
             raise InvalidDatasetError(f"{where}: field `source.revision` must pin a 40-hex commit",
                                       field="source.revision")
+        try:
+            parse_dataset_ref(f"{HF_SCHEME}{src['repo']}", what="field `source.repo`", pinned=False)
+        except InvalidNameError as exc:
+            raise InvalidDatasetError(f"{where}: {exc} (it names ORG/REPO)", field="source.repo") from None
 
     def knows(self, revision: str) -> bool:
         return super().knows(revision) or self.cached(revision) is not None
@@ -176,10 +190,11 @@ class HfRepoSource:
 
     def fetch(self, target: Target, art: Path, *, scratch: Path, mirror: Path | None, progress: bool) -> Target:
         from distillhub.artifact import CARD_FILE
-        from distillhub.card import parse_card
+        from distillhub.card import parse_card, read_card_text
 
         commit = download_artifact(self.repo, target.revision, art, None)
-        card = parse_card((art / CARD_FILE).read_text(encoding="utf-8"), source=f"hf://{self.repo}/{CARD_FILE}")
+        where = f"hf://{self.repo}/{CARD_FILE}"
+        card = parse_card(read_card_text(art / CARD_FILE, source=where), source=where)
         revision = commit or target.revision
         return replace(target, revision=revision or "main", sha256=card.meta.get("sha256"),
                        label=f"hf://{self.repo}@{revision}")

@@ -31,10 +31,20 @@ class HttpsSource(CardSource):
     @classmethod
     def check_card(cls, src: dict[str, Any], where: str) -> None:
         super().check_card(src, where)
-        for i, f in enumerate(src.get("files") or []):
+        files = src["files"]
+        if not isinstance(files, list) or not files:
+            raise InvalidDatasetError(f"{where}: field `source.files` must be a non-empty list of {{role, url, sha256}}",
+                                      field="source.files")
+        for i, f in enumerate(files):
+            if not isinstance(f, dict):
+                raise InvalidDatasetError(f"{where}: field `source.files[{i}]` must be a mapping {{role, url, sha256}}",
+                                          field=f"source.files[{i}]")
             for key in ("role", "url", "sha256"):
                 if key not in f:
                     raise InvalidDatasetError(f"{where}: missing required field `source.files[{i}].{key}`",
+                                              field=f"source.files[{i}].{key}")
+                if not isinstance(f[key], str):
+                    raise InvalidDatasetError(f"{where}: field `source.files[{i}].{key}` must be a string",
                                               field=f"source.files[{i}].{key}")
             if not _SHA.match(str(f["sha256"])):
                 raise InvalidDatasetError(f"{where}: field `source.files[{i}].sha256` is not a sha256 hex digest",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import time
 import urllib.error
 import urllib.parse
@@ -78,9 +79,10 @@ def download_timeout() -> float:
 
 
 def copy_verified(src: Path, dest: Path, sha256: str | None, *, label: str | None = None,
-                  size: int | None = None) -> Path:
+                  size: int | None = None, progress: bool = False, desc: str | None = None) -> Path:
     """Copy ``src`` to ``dest`` verifying ``sha256``; refuse a source that is not a regular file (a FIFO
-    would block, ``/dev/zero`` never ends) or that is larger than the recorded ``size`` allows."""
+    would block, ``/dev/zero`` never ends) or that is larger than the recorded ``size`` allows. ``progress``
+    draws a bar (``desc`` names it)."""
     from distillhub.artifact import file_problem
 
     label = label or str(src)
@@ -92,10 +94,13 @@ def copy_verified(src: Path, dest: Path, sha256: str | None, *, label: str | Non
         raise SourceUnavailableError(f"{label}: {src} holds {src.stat().st_size} bytes but the card records {size}; "
                                      "nothing was cached")
     h = hashlib.sha256()
-    with open(src, "rb") as fin, open(dest, "wb") as fout:
+    with open(src, "rb") as fin, open(dest, "wb") as fout, tqdm(
+            total=src.stat().st_size, unit="B", unit_scale=True, desc=desc or src.name, disable=not progress,
+            leave=False) as bar:
         for block in iter(lambda: fin.read(CHUNK), b""):
             h.update(block)
             fout.write(block)
+            bar.update(len(block))
     _verify(dest, h.hexdigest(), sha256, label)
     return dest
 
@@ -113,7 +118,12 @@ def fetch_url(url: str, dest: Path, sha256: str | None, *, size: int | None = No
         local = mirror_path(url, mirror)
         if local is None:
             raise SourceUnavailableError(f"the mirror {mirror} holds no copy of {url}")
-        return copy_verified(local, dest, sha256, label=f"{local} (mirror of {url})", size=size)
+        copy_verified(local, dest, sha256, label=f"{local} (mirror of {url})", size=size, progress=progress,
+                      desc=f"{local.name} (from the mirror)")
+        if progress:  # what the bar said, kept once the bar is gone
+            tqdm.write(f"{Path(urllib.parse.urlparse(url).path).name}: taken from the mirror, {local} (sha256 "
+                       "verified)", file=sys.stderr)
+        return dest
     if offline():
         raise SourceUnavailableError(f"offline (HF_HUB_OFFLINE/DISTILLHUB_OFFLINE is set) and {url} is not cached")
     scheme = urllib.parse.urlparse(url).scheme

@@ -1,0 +1,34 @@
+# Issue 32: the same study in a parameter-matched space, so that size cannot explain the ranking: the first 200
+# distinct architectures of the `mlp` space's seed stream with 5,000 +- 15% parameters on 2-D cart-pole (alpha_c,
+# L=2 h=64, has 4,996), varying depth (1-4 hidden layers at the matching width), activation, init and output gain.
+# About 4% of the space's draws fall in the band, so sampling takes about 5,000 draws (a second or two).
+# Expected cost on this 2-core machine, measured at a tiny size (0.125 s per policy per 1k PPO steps, batched,
+# one thread, on a busy machine): 600 policies x 400k steps = 30,000 core-seconds, about 4 hours with `jobs: 2`
+# (about 2 hours on a free machine), plus about 10 minutes of proxy cells. Resumes from the cache, and shares
+# nothing with fidelity_gt.yaml except the architectures both happen to draw.
+kind: fidelity
+title: "Parameter-matched fidelity: cartpole-2d-k3, 200 architectures of `mlp` with 5,000 +- 15% parameters, PPO 400k steps x 3 seeds"
+datasets:
+  - {source: cartpole-2d-k3}
+fidelity:
+  space: mlp
+  n_archs: 200
+  space_seed: 0
+  param_budget: {target: 5000, tolerance: 0.15}
+  ppo_steps: 400000
+  seeds: 3
+  gt_episodes: 20
+  learners: 20
+  episodes: 10
+  seed: 0
+  bootstrap: 1000
+  jobs: 2
+  lr_grid: [0.0625, 0.25, 1, 4, 16]
+  k_steps: 5
+  horizon: 2000
+  bins: 4
+  noise_ceiling: required
+  min_ceiling: 0.8
+  ppo: {n_envs: 10, n_steps: 200, policy_epochs: 4, minibatch: 512, lr: 0.00025}
+notes:
+  - "The space: the `mlp` space (0-4 hidden layers, width 8-512 log-uniform, five activations, four inits, three output gains) cut to the architectures with 4,250 to 5,750 parameters on cartpole-2d (8 inputs, 4 actions); 0-layer nets (36 parameters) cannot be in it."
