@@ -96,17 +96,21 @@ def single_cell_rows(ds) -> list[dict]:
     under v1 (one chunk: one core) for comparison, and its FLOP bound at this CPU's measured matmul rates."""
     rows = []
     cells = {}
+    # the helper process starts (and imports torch) on first use and is then kept: time it warm, as a table's cells do
+    # (`distillhub eval`'s default, the auto executor: this process and one helper per other free core)
+    evaluate(ds, "lambda", n_learners=50, n_episodes=2, seed=0, executor=LocalExecutor(processes="auto"))
     for label, kwargs in (("protocol v2, --workers 1", {"executor": LocalExecutor(processes=1)}),
-                          ("protocol v2, --workers 2", {"executor": LocalExecutor(processes=2)}),
-                          ("protocol v1 (one chunk), --workers 2", {"executor": LocalExecutor(processes=2),
-                                                                    "protocol": "v1"})):
+                          ("protocol v2, 2 workers (auto: this process + 1 helper)",
+                           {"executor": LocalExecutor(processes="auto")}),
+                          ("protocol v1 (one chunk), auto", {"executor": LocalExecutor(processes="auto"),
+                                                             "protocol": "v1"})):
         start = time.perf_counter()
         r = evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0, **kwargs)
         cells[label] = (time.perf_counter() - start, r)
         rows.append({"what": f"cell 100x100 lambda, {label}", "seconds": round(cells[label][0], 2),
                      "mean score": round(float(r.scores.mean()), 1)})
     t1, r1 = cells["protocol v2, --workers 1"]
-    t2, r2 = cells["protocol v2, --workers 2"]
+    t2, r2 = cells["protocol v2, 2 workers (auto: this process + 1 helper)"]
     same = bool((r1.scores == r2.scores).all())
     rows.append({"what": f"speed-up of 2 workers over 1 (same scores bit for bit: {same})", "seconds": None,
                  "mean score": None, "ratio": round(t1 / t2, 2)})
@@ -190,7 +194,7 @@ def main() -> None:
         rows += table1_rows()
     print(f"dataset {ds.name}, torch {torch.__version__}, {os.cpu_count()} cores; cells other than the first three "
           "in this process (chunks on one thread each)")
-    print(pd.DataFrame(rows).fillna("").to_string(index=False))
+    print(pd.DataFrame(rows).astype(object).fillna("").to_string(index=False))
 
 
 if __name__ == "__main__":
