@@ -47,7 +47,8 @@ ORDERS = {
 }
 
 
-@pytest.mark.parametrize("order", ORDERS)
+# one order in the default run; the others (15-25 s each: a fresh interpreter evaluating) with -m slow
+@pytest.mark.parametrize("order", [o if o == "from-import" else pytest.param(o, marks=pytest.mark.slow) for o in ORDERS])
 def test_evaluate_is_callable_and_a_package_in_any_order(order):
     body = "\n".join(line.strip() for line in ORDERS[order].splitlines())
     _python(body + textwrap.dedent("""

@@ -14,7 +14,8 @@ ATARI = ["atari", "--game", "pong", "--k", "4", "--encoder-level", "4", "--n-env
          "--final-learners", "1", "--final-episodes", "1", "--seed", "1"]
 
 
-@pytest.mark.parametrize("args,total", [(MUJOCO, "9"), (ATARI, "6")], ids=["mujoco", "atari"])
+@pytest.mark.parametrize("args,total", [(MUJOCO, "9"), pytest.param(ATARI, "6", marks=pytest.mark.slow)],  # Atari ~35 s
+                         ids=["mujoco", "atari"])
 def test_killed_run_resumes_exactly(tmp_path, args, total):
     assert_resumes_exactly(args, tmp_path, total)
 
