@@ -117,7 +117,9 @@ def single_cell_rows(ds) -> list[dict]:
     flops = cell_flops(ds, r2)
     small = matmul_rate((25, 100, 64, 64))
     peak = matmul_rate((1, 1024, 1024, 1024), repeats=5)
-    cores = 2
+    from distillhub.executors.local import usable_cores
+
+    cores = usable_cores()  # the auto executor's workers: this process and one helper per other free core
     for name in ("learner forward", "sampling", "environment", "one-step training", "total"):
         rows.append({"what": f"work: {name}", "seconds": None, "mean score": None, "GFLOP": round(flops[name] / 1e9, 2)})
     for label, rate in ((f"the cell's own batched matmul ([25,100,64] @ [25,64,64]), {small:.1f} GFLOP/s a core", small),
