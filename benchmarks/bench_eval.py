@@ -24,6 +24,7 @@ from itertools import pairwise
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pandas as pd
 import torch
 
@@ -91,29 +92,43 @@ def cell_flops(ds, result) -> dict[str, float]:
     return flops
 
 
-def single_cell_rows(ds) -> list[dict]:
+def single_cell_rows(ds, path: str, repeats: int = 3) -> list[dict]:
     """The main job's cell (lambda, 100 x 100, seed 0) under protocol v2 on 1 and 2 local workers (the same bits),
-    under v1 (one chunk: one core) for comparison, and its FLOP bound at this CPU's measured matmul rates."""
+    under v1 (one chunk: one core) for comparison, and its FLOP bound at this CPU's measured matmul rates. Each
+    configuration runs ``repeats`` times, interleaved with the others, after a full-size warm-up on both
+    processes (a fresh process's first large tensors cost page faults); the ratios are of the medians."""
+    from distillhub.executors.local import _HELPERS
+
     rows = []
-    cells = {}
     # the helper process starts (and imports torch) on first use and is then kept: time it warm, as a table's cells do
     # (`distillhub eval`'s default, the auto executor: this process and one helper per other free core)
     evaluate(ds, "lambda", n_learners=50, n_episodes=2, seed=0, executor=LocalExecutor(processes="auto"))
-    for label, kwargs in (("protocol v2, --workers 1", {"executor": LocalExecutor(processes=1)}),
-                          ("protocol v2, 2 workers (auto: this process + 1 helper)",
-                           {"executor": LocalExecutor(processes="auto")}),
-                          ("protocol v1 (one chunk), auto", {"executor": LocalExecutor(processes="auto"),
-                                                             "protocol": "v1"})):
-        start = time.perf_counter()
-        r = evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0, **kwargs)
-        cells[label] = (time.perf_counter() - start, r)
-        rows.append({"what": f"cell 100x100 lambda, {label}", "seconds": round(cells[label][0], 2),
-                     "mean score": round(float(r.scores.mean()), 1)})
+    if "pool" in _HELPERS:  # wait until the helper is up, then let both processes play full-size chunks
+        _HELPERS["pool"].submit(time.sleep, 0).result()
+        evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0, executor=LocalExecutor(processes="auto"))
+    configs = {"protocol v2, --workers 1": {"executor": LocalExecutor(processes=1)},
+               "protocol v2, --workers 2 (this process + 1 kept helper)": {"executor": LocalExecutor(processes=2)},
+               "protocol v2, auto (this process + 1 helper per other free core)": {"executor": LocalExecutor(processes="auto")},
+               "protocol v1 (one chunk), auto": {"executor": LocalExecutor(processes="auto"), "protocol": "v1"}}
+    times: dict[str, list[float]] = {label: [] for label in configs}
+    results = {}
+    for _ in range(repeats):
+        for label, kwargs in configs.items():
+            start = time.perf_counter()
+            results[label] = evaluate(ds, "lambda", n_learners=100, n_episodes=100, seed=0, **kwargs)
+            times[label].append(time.perf_counter() - start)
+    cells = {label: (float(np.median(t)), results[label]) for label, t in times.items()}
+    for label, t in times.items():
+        rows.append({"what": f"cell 100x100 lambda, {label}", "seconds": f"{np.median(t):.2f} ({min(t):.2f}-{max(t):.2f})",
+                     "mean score": round(float(results[label].scores.mean()), 1)})
     t1, r1 = cells["protocol v2, --workers 1"]
-    t2, r2 = cells["protocol v2, 2 workers (auto: this process + 1 helper)"]
-    same = bool((r1.scores == r2.scores).all())
-    rows.append({"what": f"speed-up of 2 workers over 1 (same scores bit for bit: {same})", "seconds": None,
-                 "mean score": None, "ratio": round(t1 / t2, 2)})
+    for label in ("protocol v2, --workers 2 (this process + 1 kept helper)",
+                  "protocol v2, auto (this process + 1 helper per other free core)"):
+        t2, r2 = cells[label]
+        same = bool((r1.scores == r2.scores).all())
+        rows.append({"what": f"speed-up of {label.split(', ')[1].split(' (')[0]} over 1 (same scores bit for bit: {same})",
+                     "seconds": None, "mean score": None, "ratio": round(t1 / t2, 2)})
+    rows += core_scaling_rows(path)
     flops = cell_flops(ds, r2)
     small = matmul_rate((25, 100, 64, 64))
     peak = matmul_rate((1, 1024, 1024, 1024), repeats=5)
@@ -131,11 +146,52 @@ def single_cell_rows(ds) -> list[dict]:
     return rows
 
 
+def _time_chunks(path: str, indices: tuple[int, ...], barrier, out) -> None:
+    """Runs chunks ``indices`` of a 100 x 100 lambda cell in this process on one thread, after a warm-up and once
+    every process of the comparison is ready (``barrier``), and puts the seconds into ``out``."""
+    torch.set_num_threads(1)
+    from distillhub.evaluate.core import plan_cell, run_chunk
+
+    plan = plan_cell(load_dataset(path), "lambda", n_learners=100, n_episodes=100, seed=0)
+    run_chunk(plan, 3)
+    barrier.wait()
+    start = time.perf_counter()
+    for i in indices:
+        run_chunk(plan, i)
+    out.put(time.perf_counter() - start)
+
+
+def _timed_processes(path: str, parts: list[tuple[int, ...]]) -> float:
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    barrier, out = ctx.Barrier(len(parts)), ctx.Queue()
+    procs = [ctx.Process(target=_time_chunks, args=(path, part, barrier, out)) for part in parts]
+    for proc in procs:
+        proc.start()
+    seconds = max(out.get() for _ in procs)
+    for proc in procs:
+        proc.join()
+    return seconds
+
+
+def core_scaling_rows(path: str) -> list[dict]:
+    """What the CPU itself allows: two chunks in one process, then one chunk in each of two processes started
+    together (no executor, no transfer). Two cores that shared nothing would take half the time; the ratio is
+    the most any executor can get from a second core here (shared caches and memory bandwidth, and on a VM,
+    vCPUs that may be one core's two hyperthreads)."""
+    alone = _timed_processes(path, [(0, 1)])
+    both = _timed_processes(path, [(0,), (1,)])
+    return [{"what": "chunks 1 and 2 in one process, one after the other", "seconds": round(alone, 2), "mean score": None},
+            {"what": "chunk 1 and chunk 2 in two processes at once (the CPU's own scaling)", "seconds": round(both, 2),
+             "mean score": None, "ratio": round(alone / both, 2)}]
+
+
 def table1_rows() -> list[dict]:
     """Table 1 (60 cells of 100 x 100) under protocol v1 and v2 on the local auto executor, in one run."""
     exp = load_experiment(ROOT / "eval/table1.yaml")
     rows = []
-    for protocol in ("v1", "v2"):
+    for protocol in ("v2", "v1", "v2"):  # v2 first and last: the machine's drift shows as the two v2 times
         start = time.perf_counter()
         long, _ = run_experiment(exp, executor=LocalExecutor(processes="auto"), protocol=protocol)
         rows.append({"what": f"Table 1 (60 cells of 100x100), protocol {protocol}, auto executor",
@@ -185,7 +241,7 @@ def main() -> None:
     if args.load is not None:
         print(pd.DataFrame(thread_rows(ds, args.load, args.repeats)).to_string(index=False))
         return
-    rows = single_cell_rows(ds)
+    rows = single_cell_rows(ds, args.dataset)
     for dist in ["lambda", "ortho-1", "xe", "xe-1", "random-h", "random-L"]:
         r = evaluate(ds, dist, n_learners=100, n_episodes=100, seed=0)
         rows.append({"what": f"cell 100x100 {dist}, in process", "seconds": round(r.seconds, 2), "mean score": round(float(r.scores.mean()), 1)})

@@ -28,6 +28,7 @@ from distillhub.card import (
     read_card_text,
     render_card,
     results_markdown,
+    validate_card,
 )
 from distillhub.errors import DatasetNotFoundError, InvalidDatasetError, UnknownNameError
 from distillhub.learners.spec import LearnerSpec
@@ -75,6 +76,12 @@ class Dataset:
         tags: list[str] | None = None,
         extras: dict[str, torch.Tensor] | None = None,
     ) -> Dataset:
+        """A dataset from its tensors and what its card says. Every argument is checked before anything is built
+        (a wrong type is a :class:`~distillhub.errors.InvalidArgumentTypeError`), and the card made of them by the
+        card's own validator (:func:`~distillhub.card.validate_card`), as a card read from a file would be."""
+        name = _check_from_tensors(x, y, task, name=name, provenance=provenance, distribution=distribution,
+                                   learner_spec=learner_spec, version=version, license=license,
+                                   description=description, tags=tags, extras=extras)
         lr = torch.tensor(_inner_lr(inner_lr, f"dataset `{name}`: inner_lr"), dtype=torch.float32)
         x = x.detach().to("cpu", torch.float32).contiguous()
         y = y.detach().to("cpu", torch.float32).contiguous()
@@ -97,6 +104,7 @@ class Dataset:
             "results": [],
         }
         task.impl.card_meta(meta, dict(extras or {}))  # e.g. Atari's encoder block, from its tensors
+        validate_card(meta, source=f"dataset `{name}`")
         ds = cls(x, y, lr, task, Card(meta), dict(extras or {}))
         ds.validate()
         return ds
@@ -245,6 +253,14 @@ class Dataset:
     def train(self, learners: _Learners) -> _Learners:
         """Every learner of the batch (``LearnerBatch`` or ``CNNBatch``) after one SGD step on this
         dataset (docs/protocol.md#inner-training)."""
+        from distillhub.learners.protocols import Learners
+
+        if not isinstance(learners, Learners):  # a Module, a list, a number: one line that says what to call
+            from distillhub.errors import InvalidArgumentTypeError
+
+            raise InvalidArgumentTypeError(
+                f"Dataset.train takes a batch of learners (LearnerBatch or CNNBatch), got {type(learners).__name__}; "
+                "train a torch.nn.Module with Dataset.train_module or distillhub.train", argument="learners")
         dev = learners.device
         return learners.trained(self.x.to(dev), self.y.to(dev), self.inner_lr.to(dev))
 
@@ -306,6 +322,38 @@ def _check_declared_memory(path: Path, shapes: dict[str, list[int]]) -> None:
     check_memory(2 * sum(sizes.values()), f"loading {path} (its tensor `{key}` of shape {shapes[key]} is "
                  f"{format_bytes(sizes[key])})", fix="no distilled dataset is that large; raise --memory-limit "
                  "if this one really is")
+
+
+def _check_from_tensors(x: Any, y: Any, task: Any, *, name: Any, provenance: Any, tags: Any, extras: Any,
+                        learner_spec: Any, **strings: Any) -> str:
+    """The arguments of :meth:`Dataset.from_tensors` checked for their types; the name, without control characters
+    (it is printed, stored in the card and may become a folder's name)."""
+    from distillhub.errors import InvalidArgumentTypeError, strip_control
+
+    def refuse(argument: str, want: str, got: Any) -> InvalidArgumentTypeError:
+        return InvalidArgumentTypeError(f"Dataset.from_tensors: {argument} must be {want}, got {type(got).__name__}",
+                                        argument=argument)
+
+    for argument, value in (("x", x), ("y", y)):
+        if not isinstance(value, torch.Tensor):
+            raise refuse(argument, "a torch.Tensor", value)
+    if not isinstance(task, Task):
+        raise refuse("task", "a Task (distillhub.tasks.parse_task('cartpole-2d'), or a dataset's .task)", task)
+    if not isinstance(name, str):
+        raise refuse("name", "a string", name)
+    for argument, value in strings.items():
+        if not isinstance(value, str):
+            raise refuse(argument, "a string", value)
+    if learner_spec is not None and not isinstance(learner_spec, str):
+        raise refuse("learner_spec", "a string or None", learner_spec)
+    if not isinstance(provenance, dict):
+        raise refuse("provenance", "a mapping such as {'kind': 'ppmo'}", provenance)
+    if tags is not None and (not isinstance(tags, (list, tuple)) or not all(isinstance(t, str) for t in tags)):
+        raise refuse("tags", "a list of strings", tags)
+    if extras is not None and (not isinstance(extras, dict)
+                               or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in extras.items())):
+        raise refuse("extras", "a mapping of names to torch.Tensor", extras)
+    return strip_control(name)
 
 
 def _inner_lr(value: Any, what: str) -> float:
@@ -416,7 +464,7 @@ def _check_learner(learner: dict[str, Any], task: Task, where: str) -> None:
     if isinstance(dist, str) and _SPEC_LIKE.match(dist):
         check_spec(dist, "learner.distribution")
         return
-    known = ", ".join([*DISTRIBUTIONS, *([own["distribution"]] if own.get("distribution") else [])])
+    known = ", ".join(dict.fromkeys([*DISTRIBUTIONS, *([own["distribution"]] if own.get("distribution") else [])]))
     raise InvalidDatasetError(f"{where}: card field `learner.distribution` is {str(dist)[:60]!r}, which distillhub "
                               f"cannot sample: use one of {known}, space:NAME or a learner spec such as "
                               "mlp(L=2,h=64)", field="learner.distribution")

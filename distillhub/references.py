@@ -12,12 +12,12 @@ budgets), where the ratio would only scale noise.
 Which pair normalises: the paper's random agent and RL where both are published (fixed numbers that
 every reader can compare against), else ours. Both are listed wherever a score is shown.
 
-This module sits low in the stack: it imports nothing from distillhub but :mod:`distillhub.errors`.
+This module sits low in the stack: it imports nothing from distillhub but :mod:`distillhub.errors` and
+:mod:`distillhub.safeload` (which reads the file within its size and depth bounds).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from distillhub.errors import DistillhubError
+from distillhub.safeload import read_json
 
 __all__ = [
     "FORMULA",
@@ -139,14 +140,9 @@ def _default_path() -> Path:
 
 @lru_cache(maxsize=4)
 def _read(path: str, stamp: float) -> dict[str, TaskReferences]:
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DistillhubError(f"{path} is missing: reinstall distillhub, or regenerate it from the committed results "
-                              "with `python scripts/make_references.py`") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise DistillhubError(f"{path} is not readable JSON ({exc.__class__.__name__}); regenerate it with "
-                              "`python scripts/make_references.py`") from None
+    data = read_json(path, kind="references file", error=lambda m: DistillhubError(
+        f"{m}; reinstall distillhub, or regenerate it from the committed results with "
+        "`python scripts/make_references.py`"))
     if not isinstance(data, dict) or data.get("format") != REFERENCES_FORMAT or not isinstance(data.get("tasks"), dict):
         raise DistillhubError(f"{path} is not a format-{REFERENCES_FORMAT} references file; regenerate it with "
                               "`python scripts/make_references.py`")

@@ -88,3 +88,26 @@ def test_cartpole_starts_from_a_dataset_of_the_same_task_only(tmp_path):
     assert "Traceback" not in proc.stderr
     proc = _cli(*base, "--meta-epochs", "0", "--init-from", "cartpole-2d-k33", "--out", str(tmp_path / "typo"), check=False)
     assert proc.returncode == 2 and "cartpole-2d-k33" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_mujoco_init_from_continues_the_sources_observation_normaliser(tmp_path):
+    """Issue 34 (continuing Hopper and HalfCheetah with `--init-from`): a MuJoCo dataset's x are in the units of its
+    frozen observation statistics, so the new run's running normaliser starts from them (counted as
+    INIT_NORM_COUNT observations), not from a fresh one that the first rollout would pull to the reset states."""
+    from distillhub.distill.ppmo import INIT_NORM_COUNT
+    from distillhub.registry import load_dataset
+
+    src = load_dataset("reacher-k64")
+    out = tmp_path / "more"
+    _cli("distill", "mujoco", "--env", "Reacher-v4", "--k", "64", "--init-from", "reacher-k64", "--meta-epochs", "0",
+         "--final-learners", "2", "--final-episodes", "1", "--out", str(out), "--no-progress")
+    ds = Dataset.load(out / "dataset")
+    assert torch.equal(ds.x, src.x) and torch.equal(ds.inner_lr, src.inner_lr)
+    # only the reset observations (10 of them against 1e6) were added to the source's statistics
+    assert INIT_NORM_COUNT == 1e6
+    torch.testing.assert_close(ds.extras["obs_mean"], src.extras["obs_mean"], atol=1e-4, rtol=0)
+    torch.testing.assert_close(ds.extras["obs_var"], src.extras["obs_var"], atol=1e-4, rtol=1e-4)
+    fresh = tmp_path / "fresh"
+    _cli("distill", "mujoco", "--env", "Reacher-v4", "--k", "64", "--meta-epochs", "0", "--final-learners", "2",
+         "--final-episodes", "1", "--out", str(fresh), "--no-progress")
+    assert (Dataset.load(fresh / "dataset").extras["obs_var"] - src.extras["obs_var"]).abs().max() > 1e-2

@@ -148,6 +148,31 @@ def test_auto_shares_the_jobs_with_helper_processes_and_gets_the_same_bits(cartp
         assert pool is not None and _HELPERS.get("pool") is pool  # started once, kept for the second run
 
 
+def _pid_after(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def test_workers_n_runs_here_and_in_kept_helpers_and_gets_the_same_bits(cartpole):
+    """Issue 38: ``processes=2`` (``--workers 2``) is this process and one warm helper, the helper kept between runs
+    (no process start per call), and a ladder (jobs that need each other) still runs in fresh worker processes."""
+    from distillhub.executors.local import _HELPERS
+
+    jobs = [Job(_pid_after, (0.3,)) for _ in range(4)]
+    LocalExecutor(processes=2).run(jobs)  # starts the helper (its jobs are done here while it imports torch)
+    pool = _HELPERS["pool"]
+    pool.submit(_pid_after, 0.0).result()  # up
+    first = LocalExecutor(processes=2).run(jobs)
+    second = LocalExecutor(processes=2).run(jobs)
+    assert os.getpid() in first and len(set(first)) == 2  # here and one helper took jobs
+    assert set(second) == set(first) and _HELPERS.get("pool") is pool  # the same helper served the second run
+    ladder = LocalExecutor(processes=2).run([Job(_pid_after, (0.0,)), Job(_add, (1,), needs=(0,))])
+    assert ladder[0] != os.getpid() and ladder[1] == ladder[0] + 1
+    kwargs = {"n_learners": 30, "n_episodes": 2, "seed": 5}
+    np.testing.assert_array_equal(evaluate(cartpole, "lambda", **kwargs).scores,
+                                  evaluate(cartpole, "lambda", **kwargs, executor=LocalExecutor(processes=2)).scores)
+
+
 def test_auto_redoes_the_job_of_a_helper_that_died_here(tmp_path):
     from distillhub.executors.local import usable_cores
 

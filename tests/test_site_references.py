@@ -146,11 +146,12 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_references_import_nothing_from_distillhub_but_errors():
-    assert _imports(PKG / "references.py") <= {"distillhub.errors", "distillhub.card"}
+    # and the bounded reader every JSON goes through (issue 37), which sits below the card in the layers
+    assert _imports(PKG / "references.py") <= {"distillhub.errors", "distillhub.card", "distillhub.safeload"}
 
 
 def test_the_site_imports_only_what_its_layer_allows_and_only_its_command_imports_it():
-    allowed = ("errors", "limits", "artifact", "card", "references", "registry", "plots", "dataset", "site")
+    allowed = ("errors", "limits", "safeload", "artifact", "card", "references", "registry", "plots", "dataset", "site")
     for path in (PKG / "site").glob("*.py"):
         for module in _imports(path):
             assert module.split(".")[1] in allowed, f"{path.name} imports {module}"

@@ -69,7 +69,7 @@ def test_comparison_table_mixes_random_dataset_run_and_paper_cells(tmp_path):
 def test_comparison_cell_without_a_source_is_refused(tmp_path):
     path = _definition(tmp_path, {"kind": "comparison", "title": "bad", "columns": ["A"],
                                   "rows": [{"label": "x", "cells": {"A": {"distribution": "lambda"}}}]})
-    with pytest.raises(DistillhubError, match="needs one of random, dataset, run, runs, paper"):
+    with pytest.raises(DistillhubError, match="needs one of random, dataset, card, run, runs, paper"):
         run_experiment(load_experiment(path))
 
 
@@ -110,12 +110,87 @@ def test_cost_table_reads_the_runs_clocks(tmp_path):
         run_experiment(load_experiment(missing))
 
 
-@pytest.mark.parametrize("name", ["table2", "table3", "table4", "atari_published", "mujoco_fixed_point"])
+def _copy_card(tmp_path: Path, results: list | None) -> Path:
+    """The bundled cartpole-2d-k3 copied with ``results`` on its card (None: no results)."""
+    import shutil
+
+    from distillhub.artifact import CARD_FILE
+    from distillhub.card import parse_card, render_card
+
+    folder = tmp_path / "set"
+    shutil.copytree(ROOT / "distillhub/data/cartpole-2d-k3", folder)
+    card = parse_card((folder / CARD_FILE).read_text(encoding="utf-8"))
+    if results is None:
+        card.meta.pop("results", None)
+    else:
+        card.meta["results"] = results
+    (folder / CARD_FILE).write_text(render_card(card), encoding="utf-8")
+    return folder
+
+
+def test_a_card_cell_takes_the_cards_result_without_evaluating(tmp_path, monkeypatch):
+    """``card: REF``: the card's recorded result (its lambda row) is the cell, copied with what the card says of
+    the measurement, and nothing is evaluated; ``details`` show its size and the set's meta-epochs and time; a
+    card with no result is one line naming the fix."""
+    import distillhub.experiments.run as run_module
+
+    row = {"distribution": "lambda", "n_learners": 32, "n_episodes": 2, "seed": 100, "mean": 349.4531, "std": 86.1361,
+           "iqm": 352.1875, "ci_low": 321.1719, "ci_high": 380.8036, "seconds": 78.8, "protocol": "v2",
+           "selection_seed": 1234}
+    folder = _copy_card(tmp_path, [{**row, "distribution": "xe", "mean": 1.0}, row])
+    _write_run(tmp_path / "runs/made-it", selected_meta_epoch=30, seconds=600.0)
+    path = _definition(tmp_path, {
+        "kind": "comparison", "title": "card", "columns": ["Card", "Card (paper)"], "convergence": True,
+        "details": ["size", "epochs", "time"],
+        "rows": [{"label": "cp", "cells": {"Card": {"card": str(folder), "run": "runs/made-it"}}}]})
+    real = run_module.run_cells
+    monkeypatch.setattr(run_module, "run_cells", lambda work, *a, **k: real(work, *a, **k) if not work else pytest.fail(
+        "a card cell was evaluated"))
+    long, wide = run_experiment(load_experiment(path))
+    cell = long.iloc[0]
+    assert (cell["mean"], cell["std"], cell["seed"], cell["n_learners"], cell["n_episodes"]) == (349.4531, 86.1361, 100, 32, 2)
+    assert cell["selection_seed"] == 1234 and cell["source"] == "cartpole-2d-k3"
+    assert "evaluation seed 100" in cell["note"] and "selected at seed 1234" in cell["note"]
+    from distillhub.registry import load_dataset
+
+    prov = load_dataset(folder).card.meta["provenance"]  # the set's meta-epochs and training time: the card's
+    epochs = (f"meta-epoch {prov['selected_meta_epoch']:,} of {prov['meta_epochs']:,}"
+              if prov["selected_meta_epoch"] != prov["meta_epochs"] else f"{prov['meta_epochs']:,} meta-epochs")
+    assert wide.loc["cp", "Card"] == f"349.5 ± 86.1 (32 x 2; {epochs}; {prov['wall_time_s'] / 60:.0f} min)"
+    assert wide.loc["cp", "Card (paper)"] == "—"  # a declared column with no cell is shown, empty
+    assert wide.loc["cp (epochs to convergence)", "Card"] == "30"  # from the run's curve
+    bare = _copy_card(tmp_path / "bare", None)
+    path = _definition(tmp_path, {"kind": "comparison", "title": "card", "columns": ["Card"],
+                                  "rows": [{"label": "cp", "cells": {"Card": {"card": str(bare)}}}]})
+    with pytest.raises(DistillhubError, match="records no result; evaluate it with `{dataset: "):
+        run_experiment(load_experiment(path))
+
+
+def test_details_show_size_epochs_and_time_and_are_checked(tmp_path):
+    _write_run(tmp_path / "runs/snap", selected_meta_epoch=30, seconds=600.0)
+    _write_run(tmp_path / "runs/last", algorithm="ppo", epochs=1500, seconds=5400.0)
+    path = _definition(tmp_path, {
+        "kind": "comparison", "title": "details", "columns": ["Snap", "Last", "Paper"], "details": ["size", "epochs", "time"],
+        "rows": [{"label": "r", "cells": {"Snap": {"run": "runs/snap"}, "Last": {"run": "runs/last"},
+                                          "Paper": {"paper": {"mean": 2123}}}}]})
+    long, wide = run_experiment(load_experiment(path))
+    assert wide.loc["r", "Snap"] == "321.0 ± 12.5 (10 x 2; meta-epoch 30 of 40; 10 min)"
+    assert wide.loc["r", "Last"] == "321.0 ± 12.5 (10 x 2; 1,500 epochs; 90 min)"
+    assert wide.loc["r", "Paper"] == "2123.0"  # no size, no epochs: nothing added
+    assert set(long["source"].dropna()) == {"runs/snap", "runs/last"}
+    bad = _definition(tmp_path, {"kind": "comparison", "title": "bad", "columns": ["A"], "details": ["seeds"],
+                                 "rows": [{"label": "x", "cells": {"A": {"paper": {"mean": 1}}}}]})
+    with pytest.raises(DistillhubError, match="`details` takes size, epochs, time, got 'seeds'"):
+        load_experiment(bad)
+
+
+@pytest.mark.parametrize("name", ["table2", "table2_runs", "table3", "table4", "atari_published", "mujoco_fixed_point"])
 def test_committed_definitions_load(name):
     exp = load_experiment(ROOT / "eval" / f"{name}.yaml")
     assert exp.kind in ("comparison", "cost")
     if exp.kind == "comparison":
-        sources = {k for r in exp.rows for c in r["cells"].values() for k in c if k in ("random", "dataset", "run", "paper")}
+        kinds = ("random", "dataset", "card", "run", "runs", "paper")
+        sources = {k for r in exp.rows for c in r["cells"].values() for k in c if k in kinds}
         assert sources and all(set(r["cells"]) <= set(exp.columns) for r in exp.rows)
 
 

@@ -60,6 +60,9 @@ from distillhub.tasks import Task
 __all__ = ["FINAL_SEED", "SELECTION_SEED", "PPMORun", "task_of"]
 
 SELECTION_SEED = 1234  # periodic evaluations (model selection)
+INIT_NORM_COUNT = 1e6
+"""Observations the running normaliser of an ``--init-from`` MuJoCo run counts its source's statistics as (500
+rollouts of 10 x 200 steps): enough that the first rollouts do not move the dataset's units, few enough to adapt."""
 FINAL_SEED = 0  # the card's reported evaluation, on fresh learners and episodes
 BUDGET_KEYS = {"meta_epochs", "epochs", "time_budget_s", "checkpoint_every_s", "checkpoint_every", "threads",
                "final_learners", "final_episodes", "device"}
@@ -215,6 +218,10 @@ class PPMORun:
         tensors = {"x": src.x, "y": src.y, "inner_lr": src.inner_lr, **src.extras}
         tensors.setdefault("y_logstd", torch.zeros(1, self.task.n_actions))
         self.data.load(tensors)
+        norm = self.env.norm  # MuJoCo: the source's x are in the units of its frozen statistics, so the running
+        if norm is not None and "obs_mean" in src.extras:  # normaliser continues from them instead of from scratch
+            norm.mean, norm.var = src.extras["obs_mean"].double().clone(), src.extras["obs_var"].double().clone()
+            norm.count = INIT_NORM_COUNT
 
     def state_dict(self) -> dict[str, Any]:
         return {

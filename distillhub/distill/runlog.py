@@ -28,6 +28,7 @@ __all__ = [
     "load_checkpoint",
     "on_cpu",
     "plot_curves",
+    "read_sessions",
     "save_checkpoint",
     "sigterm_as_interrupt",
     "write_curves",
@@ -277,6 +278,25 @@ def start(run: Run, *, resume: bool) -> None:
 
 SESSIONS_FILE = "sessions.json"
 """A run folder's record of every start and resume: the code version, the host and the (meta-)epoch it went on from."""
+MAX_SESSIONS_BYTES = 16 << 20
+"""Largest ``sessions.json`` read: a few hundred bytes per start or resume, so tens of thousands of them."""
+
+
+def read_sessions(out: Path) -> list[dict[str, Any]]:
+    """The sessions recorded in run folder ``out`` (``[]`` where there is no record). A damaged record (not a
+    list, a FIFO, a file larger than :data:`MAX_SESSIONS_BYTES`, nested 20,000 levels deep) reads as none,
+    within :mod:`distillhub.safeload`'s bounds: it is only informative, and the training state itself is in
+    the checkpoint."""
+    from distillhub.safeload import read_json
+
+    path = out / SESSIONS_FILE
+    if path_kind(path) == "nothing":
+        return []
+    try:
+        sessions = read_json(path, kind="sessions record", max_bytes=MAX_SESSIONS_BYTES)
+    except DistillhubError:
+        return []
+    return [s for s in sessions if isinstance(s, dict)] if isinstance(sessions, list) else []
 
 
 def record_session(run: Run, *, resume: bool) -> None:
@@ -286,12 +306,9 @@ def record_session(run: Run, *, resume: bool) -> None:
     import json
 
     path = run.out / SESSIONS_FILE
-    try:
-        sessions = json.loads(path.read_text()) if path.is_file() else []
-    except (OSError, ValueError):
-        sessions = []  # a damaged record is started afresh: the training state itself is in the checkpoint
-    if not isinstance(sessions, list):
-        sessions = []
+    if path_kind(path) == "a folder":  # anything else there is replaced below; a folder cannot be, and is no record
+        raise DistillhubError(f"{path} is a folder, where the run records its sessions in a file: move it away")
+    sessions = read_sessions(run.out)  # a damaged record is started afresh
     sessions.append({"event": "resume" if resume else "start", "epoch": run.epoch, "code_version": code_version(),
                      "hardware": hardware(), "at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")})
     tmp = path.with_suffix(".json.tmp")
@@ -321,19 +338,9 @@ def write_run_summary(run: Run, *, algorithm: str, result: dict[str, Any], datap
             "distribution", "n_learners", "n_episodes", "seed", "mean", "std", "iqm", "ci_low", "ci_high")},
         "periodic_evaluations": [[int(e), float(v)] for e, v in evals],
         "hardware": hardware(device), "code_version": code_version(),
-        "sessions": _sessions(run), "settings": run_settings(run),
+        "sessions": read_sessions(run.out), "settings": run_settings(run),
         **(extra or {}),
     }
     path = run.out / "run.json"
     path.write_text(json.dumps(summary, indent=2) + "\n")
     return path
-
-
-def _sessions(run: Run) -> list[dict[str, Any]]:
-    import json
-
-    try:
-        sessions = json.loads((run.out / SESSIONS_FILE).read_text())
-    except (OSError, ValueError):
-        return []
-    return sessions if isinstance(sessions, list) else []

@@ -26,7 +26,7 @@ from distillhub.evaluate.guards import (
 )
 from distillhub.evaluate.obsnorm import OBS_NORMS, ObsNorm, check_obs_norm
 from distillhub.evaluate.play import play_dtype, play_task, scoring_task
-from distillhub.evaluate.rollout import score_policies
+from distillhub.evaluate.rollout import play_policies, score_policies
 from distillhub.evaluate.stats import summarize
 from distillhub.executors.base import Executor, Job
 from distillhub.learners.distributions import Distribution, get_distribution
@@ -54,6 +54,7 @@ __all__ = [
     "run_chunk",
     "score_policies",
     "scoring_task",
+    "truncation_note",
 ]
 
 RANDOM_AGENT = "random-agent"
@@ -88,18 +89,44 @@ class CellResult:
     device: str
     specs: list[str] = field(default_factory=list)
     note: str = ""
+    """The cell's caveats (learners that could not act, the observation statistics' method, ...); :meth:`row`
+    adds :attr:`truncation_note`."""
+    truncated: np.ndarray | None = None
+    """Every learner's number of episodes that hit ``max_steps`` (in spec order; None: none did)."""
+    max_steps: int | None = None
+    """The cap the episodes were played with (None: the environment's own limit)."""
 
     @property
     def stats(self) -> dict[str, float]:
         return summarize(self.scores, seed=self.seed)
 
+    @property
+    def n_truncated(self) -> int:
+        """Episodes, over all learners, that ``max_steps`` cut: their returns are partial."""
+        return 0 if self.truncated is None else int(self.truncated.sum())
+
+    @property
+    def truncation_note(self) -> str:
+        """``12 of 100 episodes hit --max-steps 50 (...)``, or ``""`` where none did."""
+        return truncation_note(self.n_truncated, self.n_learners * self.n_episodes, self.max_steps)
+
     def row(self) -> dict[str, Any]:
         s = self.stats
+        note = "; ".join(n for n in (self.note, self.truncation_note) if n)
         return {
             "dataset": self.dataset, "distribution": self.distribution, "n_learners": self.n_learners,
             "n_episodes": self.n_episodes, "seed": self.seed, **s, "seconds": round(self.seconds, 3),
-            "device": self.device, "note": self.note,
+            "device": self.device, "truncated": self.n_truncated, "note": note,
         }
+
+
+def truncation_note(n_truncated: int, n_total: int, max_steps: int | None) -> str:
+    """What a table says of the episodes ``max_steps`` cut: nothing where none was, else how many of how many
+    (an Atari game cut at 50 steps scores 0.0 +- 0.0, which only this line explains)."""
+    if not n_truncated or max_steps is None:
+        return ""
+    return (f"{n_truncated} of {n_total} episodes hit --max-steps {max_steps} (scores of truncated episodes are "
+            f"partial: their returns stop at step {max_steps})")
 
 
 def cell_seeds(seed: int) -> tuple[int, int]:
@@ -230,8 +257,10 @@ class CellPlan:
                          f"{self.dataset.task.env_kwargs.get('pipeline', 'ale-vector')}")
         if self.n_chunks > 1:
             notes.append(f"protocol {self.protocol}: {self.n_chunks} chunks of {self.chunk} learners")
+        truncated = torch.cat([p.truncated for p in parts]).numpy()
         return CellResult(self.dataset.name, self.dist_name, self.n_learners, self.n_episodes, self.seed, scores,
-                          seconds, str(self.device), [str(s) for s in self.specs], "; ".join(n for n in notes if n))
+                          seconds, str(self.device), [str(s) for s in self.specs], "; ".join(n for n in notes if n),
+                          truncated, self.max_steps)
 
 
 def plan_cell(dataset: Dataset, distribution: str | Distribution = "lambda", *, n_learners: int = 100,
@@ -291,6 +320,8 @@ class ChunkResult(NamedTuple):
     note: str
     """The observation statistics' method on MuJoCo; empty elsewhere."""
     seconds: float
+    truncated: torch.Tensor
+    """Every learner's number of episodes that hit ``max_steps``, in spec order (long; zeros without it)."""
 
 
 def run_chunk(plan: CellPlan, index: int, *, on_step: Callable[[int, int], None] | None = None,
@@ -316,28 +347,28 @@ def run_chunk(plan: CellPlan, index: int, *, on_step: Callable[[int, int], None]
     start = time.perf_counter()
     try:
         play = _gaussian_chunk if plan.task.action_space == "continuous" else _discrete_chunk
-        scores, n_bad, note = play(plan, specs, g_init, g_ep, on_step)
-        return ChunkResult(scores, n_bad, note, time.perf_counter() - start)
+        scores, n_bad, note, truncated = play(plan, specs, g_init, g_ep, on_step)
+        return ChunkResult(scores, n_bad, note, time.perf_counter() - start, truncated)
     finally:
         torch.set_num_threads(threads)
 
 
 def _discrete_chunk(plan: CellPlan, specs: list, g_init: torch.Generator, g_ep: torch.Generator,
-                    on_step) -> tuple[torch.Tensor, int, str]:
+                    on_step) -> tuple[torch.Tensor, int, str, torch.Tensor]:
     batch = plan.task.impl.learner_batch(plan.dataset, specs, g_init, plan.device)
     trained = plan.dataset.train(batch)
     ok = finite_learners(trained)  # stack order, as the scores
     if plan.precision != "float32":
         trained = trained.cast(PRECISIONS[plan.precision])
     with torch.no_grad():
-        s = score_policies(trained.forward, plan.task, len(specs), plan.n_episodes, generator=g_ep, device=plan.device,
-                           on_step=on_step, max_steps=plan.max_steps)
+        s, cut = play_policies(trained.forward, plan.task, len(specs), plan.n_episodes, generator=g_ep,
+                               device=plan.device, on_step=on_step, max_steps=plan.max_steps)
     s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
-    return trained.unsort(s).cpu(), int((~ok).sum()), ""
+    return trained.unsort(s).cpu(), int((~ok).sum()), "", trained.unsort(cut).cpu()
 
 
 def _gaussian_chunk(plan: CellPlan, specs: list, g_init: torch.Generator, g_ep: torch.Generator,
-                    on_step) -> tuple[torch.Tensor, int, str]:
+                    on_step) -> tuple[torch.Tensor, int, str, torch.Tensor]:
     """Continuous control: Gaussian learners (MLP mean + state-independent log-std), actions sampled
     from Normal(mean, exp(log_std)) and clipped to the action bounds. Where the family normalises
     observations (MuJoCo), the statistics come from ``obs_norm`` (see :mod:`distillhub.evaluate.obsnorm`),
@@ -362,11 +393,11 @@ def _gaussian_chunk(plan: CellPlan, specs: list, g_init: torch.Generator, g_ep: 
     with torch.no_grad():
         play = LearnerPlay(task, batch.forward, gaussian, n, plan.seed, device, g_ep)
         norm, note = method.norm(dataset, play) if method is not None else (None, "")
-        s = score_policies(batch.forward, task, n, plan.n_episodes, generator=g_ep, device=device,
-                           max_steps=plan.max_steps, sample=gaussian, norm=norm, on_step=on_step)
+        s, cut = play_policies(batch.forward, task, n, plan.n_episodes, generator=g_ep, device=device,
+                               max_steps=plan.max_steps, sample=gaussian, norm=norm, on_step=on_step)
     ok = finite_learners(batch) & bool(torch.isfinite(std).all())  # one shared std: all or none
     s = torch.where(ok.to(s.device), s, torch.full_like(s, float("nan")))
-    return batch.unsort(s).cpu(), int((~ok).sum()), note
+    return batch.unsort(s).cpu(), int((~ok).sum()), note, batch.unsort(cut).cpu()
 
 
 def evaluate_random(
@@ -392,8 +423,10 @@ def evaluate_random(
 
     sample = task.impl.random_sample(task, dev)
     extra: dict[str, Any] = {"sample": sample} if sample is not None else {}
-    s = score_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev, max_steps=max_steps, **extra)
+    s, cut = play_policies(uniform, task, n_agents, n_episodes, generator=g_ep, device=dev, max_steps=max_steps,
+                           **extra)
     return CellResult(
         dataset_name or task.name, RANDOM_AGENT, n_agents, n_episodes, seed,
         s.cpu().double().numpy(), time.perf_counter() - start, str(dev), [], "uniform random actions",
+        cut.cpu().numpy(), max_steps,
     )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, NamedTuple, cast
 
 import torch
 
@@ -15,7 +15,28 @@ if TYPE_CHECKING:
     from distillhub.envs.protocols import BatchedEnv, PipelinedEnv
     from distillhub.tasks import Task
 
-__all__ = ["run_episodes", "sample_actions", "score_policies"]  # sample_actions: re-exported from distillhub.learners.sampling
+__all__ = [  # sample_actions: re-exported from distillhub.learners.sampling
+    "Episodes", "Scores", "play_episodes", "play_policies", "run_episodes", "sample_actions", "score_policies",
+]
+
+
+class Episodes(NamedTuple):
+    """What :func:`play_episodes` returns: one episode per slot of the env's ``[n, m]`` batch."""
+
+    returns: torch.Tensor
+    """Every slot's return, ``[n, m]``."""
+    cut: torch.Tensor
+    """Boolean, ``[n, m]``: the episodes the caller's ``max_steps`` ended, still running when they reached it (not
+    ended by termination, nor earlier by the environment's own time limit). Their returns are partial."""
+
+
+class Scores(NamedTuple):
+    """What :func:`play_policies` returns."""
+
+    means: torch.Tensor
+    """Every policy's mean return, ``[n]`` (NaN for a policy that cannot act)."""
+    truncated: torch.Tensor
+    """Every policy's number of episodes that hit ``max_steps`` (long, ``[n]``; all 0 without ``max_steps``)."""
 
 
 def run_episodes(
@@ -28,7 +49,24 @@ def run_episodes(
     sample: Callable[[torch.Tensor, torch.Generator], torch.Tensor] = sample_actions,
     policy_rows: Callable[[torch.Tensor, slice], torch.Tensor] | None = None,
 ) -> torch.Tensor:
-    """Run one episode in every slot of ``env`` (batch shape ``[n, m]``) and return the returns.
+    """The returns ``[n, m]`` of :func:`play_episodes` (which see)."""
+    return play_episodes(policy, env, generator, on_step=on_step, compact_every=compact_every, sample=sample,
+                         policy_rows=policy_rows).returns
+
+
+def play_episodes(
+    policy: Callable[[torch.Tensor], torch.Tensor],
+    env: BatchedEnv,
+    generator: torch.Generator,
+    *,
+    on_step: Callable[[int, int], None] | None = None,
+    compact_every: int = 25,
+    sample: Callable[[torch.Tensor, torch.Generator], torch.Tensor] = sample_actions,
+    policy_rows: Callable[[torch.Tensor, slice], torch.Tensor] | None = None,
+    max_steps: int | None = None,
+) -> Episodes:
+    """Run one episode in every slot of ``env`` (batch shape ``[n, m]``): the returns, and which episodes
+    ``max_steps`` cut.
 
     ``policy`` maps observations ``[n, m, *obs]`` to logits ``[n, m, A]`` (row ``i`` is policy
     ``i``), which ``sample`` turns into actions (categorical by default). Episodes that finished keep earning nothing; the loop ends when all are done.
@@ -43,15 +81,24 @@ def run_episodes(
     the policies ``rows`` alone on their observations. The uniforms of a step are drawn for every slot
     at once, in the same order as the plain loop, so the returns are the same, bit for bit where a
     slot's logits do not depend on which other slots share the call (``CNNBatch.forward_rows``).
+
+    ``max_steps`` is the cap ``env`` was built with, if the caller set one (None: the environment's own limit).
+    Every slot's episode starts at the reset and none restarts (the :class:`~distillhub.envs.protocols.BatchedEnv`
+    contract), so step ``t`` of the loop is step ``t`` of every running episode, and the episodes truncated at
+    step ``max_steps`` are the ones the cap cut (``Episodes.cut``): not those that terminated, nor those the
+    environment's own time limit ended earlier (one it ends at that same step counts: it did run into the cap).
+    Counting them changes nothing else: not a generator draw, not a return.
     """
     parts = env.parts
     if len(parts) > 1 and sample is sample_actions and (policy_rows is not None or all(p.axis == 1 for p in parts)):
-        return _run_pipelined(policy, policy_rows, cast("PipelinedEnv", env), generator, on_step)  # parts: pipelined
+        return _run_pipelined(policy, policy_rows, cast("PipelinedEnv", env), generator, on_step,
+                              max_steps)  # parts: pipelined
     if not env.supports_reorder:
         compact_every = 0
     obs = env.reset(generator)
     n, m = env.batch_shape
     returns = torch.zeros(n, m, device=env.device)
+    cut = torch.zeros(n, m, dtype=torch.bool, device=env.device)
     width = m  # columns [0, width) may still be running in some row
     t = 0
     while True:
@@ -59,6 +106,7 @@ def run_episodes(
             order = torch.argsort(env.done.to(torch.int8), dim=1, stable=True)
             env.reorder(order)
             returns = returns.gather(1, order)
+            cut = cut.gather(1, order)
             width = int((~env.done).sum(1).max())
             obs = env.observation()
             if width == 0:
@@ -69,30 +117,35 @@ def run_episodes(
         actions = sample(logits, generator)
         if width < m:
             actions = torch.cat([actions, actions.new_zeros(n, m - width)], dim=1)
-        obs, reward, _, _ = env.step(actions)
+        obs, reward, _, truncated = env.step(actions)
         returns += reward
         t += 1
+        if t == max_steps:
+            cut |= truncated.to(cut.device)
         running = int((~env.done).sum())
         if on_step is not None:
             on_step(t, running)
         if running == 0:
             break
-    return returns
+    return Episodes(returns, cut)
 
 
-def _run_pipelined(policy, policy_rows, env: PipelinedEnv, generator: torch.Generator, on_step) -> torch.Tensor:
+def _run_pipelined(policy, policy_rows, env: PipelinedEnv, generator: torch.Generator, on_step,
+                   max_steps: int | None = None) -> Episodes:
     """``run_episodes`` over the emulator ``parts`` of ``env``, in this one thread: each part's actions
     are computed and sent in turn, so the CNN of one part runs while the other parts' emulators step
     in their C++ threads (``send`` returns at once; ``recv`` waits). Torch runs on one thread here,
     leaving the other cores to the emulators. The uniforms of step ``t`` are drawn for every slot at
     once by the first part to reach step ``t``: in order, exactly when the plain loop draws them, and
     dropped once every part is past them. A part stops once its episodes have all ended.
-    ``on_step(t, running)`` is called once every part is past step ``t``.
+    ``on_step(t, running)`` is called once every part is past step ``t``; a part's slots truncated at its step
+    ``max_steps`` are the ones the cap cut, as in the plain loop.
     """
     env.reset(generator)
     returns = torch.zeros(env.batch_shape, device=env.device)
+    cut = torch.zeros(env.batch_shape, dtype=torch.bool, device=env.device)
     if env.done.all():
-        return returns
+        return Episodes(returns, cut)
     parts = list(env.parts)
     uniforms: dict[int, torch.Tensor] = {}
     drawn = 0
@@ -121,7 +174,10 @@ def _run_pipelined(policy, policy_rows, env: PipelinedEnv, generator: torch.Gene
                 in_flight.append(part)
         while in_flight:
             part = in_flight.pop(0)
-            returns[part.index] += env.recv(part)[1]
+            _, reward, _, truncated = env.recv(part)
+            returns[part.index] += reward
+            if step[id(part)] == max_steps:
+                cut[part.index] |= truncated.to(cut.device)
             running = int((~env.done[part.index]).sum())
             after[id(part)][step[id(part)]] = running
             if running:
@@ -140,7 +196,7 @@ def _run_pipelined(policy, policy_rows, env: PipelinedEnv, generator: torch.Gene
         for part in in_flight:  # a failed policy: take the steps already sent, so the env stays usable
             with contextlib.suppress(Exception):  # the policy's error is the one to report
                 env.recv(part)
-    return returns
+    return Episodes(returns, cut)
 
 
 def score_policies(
@@ -156,7 +212,27 @@ def score_policies(
     sample=None,
     norm=None,
 ) -> torch.Tensor:
-    """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each.
+    """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each: the means of
+    :func:`play_policies` (which see)."""
+    return play_policies(policy, task, n_policies, n_episodes, generator=generator, device=device, on_step=on_step,
+                         max_steps=max_steps, sample=sample, norm=norm).means
+
+
+def play_policies(
+    policy: Callable[[torch.Tensor], torch.Tensor],
+    task: Task,
+    n_policies: int,
+    n_episodes: int,
+    *,
+    generator: torch.Generator,
+    device: torch.device | str = "cpu",
+    on_step: Callable[[int, int], None] | None = None,
+    max_steps: int | None = None,
+    sample=None,
+    norm=None,
+) -> Scores:
+    """Mean return of each of ``n_policies`` batched policies over ``n_episodes`` episodes each, and how many of
+    each one's episodes ``max_steps`` cut (see :func:`play_episodes`).
 
     ``policy`` maps ``[n_policies, B, *obs]`` observations to ``[n_policies, B, A]`` logits (or, with
     ``sample``, whatever ``sample`` turns into actions). A policy that outputs NaN or Inf at any step
@@ -166,8 +242,10 @@ def score_policies(
                            **({"norm": norm} if norm is not None else {}))
     policy, bad = finite_policy(policy, n_policies, device)
     try:
-        returns = run_episodes(policy, env, generator, on_step=on_step, **({"sample": sample} if sample else {}))
+        played = play_episodes(policy, env, generator, on_step=on_step, max_steps=max_steps,
+                               **({"sample": sample} if sample else {}))
     finally:
         env.close()
-    means = returns.mean(dim=1)
-    return torch.where(bad.to(means.device), torch.full_like(means, float("nan")), means)
+    means = played.returns.mean(dim=1)
+    means = torch.where(bad.to(means.device), torch.full_like(means, float("nan")), means)
+    return Scores(means, played.cut.sum(dim=1))

@@ -164,8 +164,12 @@ def render_eval(long: pd.DataFrame, wide: pd.DataFrame | None, fmt: str) -> str:
 
 
 def brief(long: pd.DataFrame) -> pd.DataFrame:
-    """The long rows with the columns a terminal reader wants."""
-    keep = ["dataset", "distribution", "L", "h", "n_learners", "n_episodes", "mean", "std", "iqm", "ci_low", "ci_high", "seconds"]
+    """The long rows with the columns a terminal reader wants (``truncated``, the episodes ``max_steps`` cut,
+    only where some were: their scores are partial)."""
+    keep = ["dataset", "distribution", "L", "h", "n_learners", "n_episodes", "mean", "std", "iqm", "ci_low", "ci_high",
+            "truncated", "seconds"]
+    if "truncated" in long.columns and not (pd.to_numeric(long["truncated"], errors="coerce").fillna(0) > 0).any():
+        keep.remove("truncated")
     out = long[[c for c in keep if c in long.columns]].copy()
     for c in ("mean", "std", "iqm", "ci_low", "ci_high"):
         out[c] = out[c].round(1)

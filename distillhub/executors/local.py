@@ -22,9 +22,11 @@ __all__ = ["LocalExecutor"]
 
 class LocalExecutor:
     """Runs jobs here. ``processes=1`` (the default) runs them in this process in order, with progress
-    text from each job; ``processes=N`` runs up to N jobs at once in spawned worker processes, each on
-    one torch thread (what Ray's workers do too), for a machine with N free cores. A job with ``needs``
-    waits for the jobs it needs.
+    text from each job; ``processes=N`` runs up to N jobs at once, in this process and N - 1 helper
+    processes, each job on one torch thread (what Ray's workers do too), for a machine with N free cores.
+    The helpers are the warm ones ``auto`` keeps (below), so ``--workers 2`` costs no process start after
+    the first run. Jobs with ``needs`` (a ladder) run in N fresh spawned processes instead, each job
+    waiting for the jobs it needs.
 
     ``processes="auto"`` (the ``distillhub`` command's default for evaluation) runs jobs in this process
     *and* in one helper process per other core this process may use (``os.sched_getaffinity``), each
@@ -51,14 +53,15 @@ class LocalExecutor:
         check_jobs(jobs)
         bar = tqdm(total=len(jobs), desc=desc, unit=unit, disable=not progress, dynamic_ncols=True, leave=False)
         try:
-            if self.processes == "auto":
-                helpers = min(len(jobs) - 1, usable_cores() - 1)
-                if helpers < 1 or any(job.needs for job in jobs):
-                    return self._in_process(jobs, bar, on_done)
-                return self._shared(jobs, bar, on_done, helpers)
-            if self.processes == 1 or len(jobs) <= 1:
+            workers = usable_cores() if self.processes == "auto" else self.processes
+            helpers = min(len(jobs), workers) - 1
+            if helpers < 1:
                 return self._in_process(jobs, bar, on_done)
-            return self._in_workers(jobs, bar, on_done, self.processes)
+            if any(job.needs for job in jobs):  # a ladder: each job in a fresh process (auto: here, in order)
+                if self.processes == "auto":
+                    return self._in_process(jobs, bar, on_done)
+                return self._in_workers(jobs, bar, on_done, workers)
+            return self._shared(jobs, bar, on_done, helpers)
         finally:
             bar.close()
 
@@ -85,7 +88,7 @@ class LocalExecutor:
 
         def feed() -> None:  # one thread per helper: once it is up, hand it the next job, wait for it, repeat
             try:  # a job is only taken once a helper can start it, so no job waits on a helper still importing torch
-                pool.submit(_one_thread).result()
+                pool.submit(_ready, jobs[0].fn).result()  # or the modules the jobs' function lives in
             except BaseException:  # noqa: BLE001 - no helper (say, a __main__ that starts work on import): all here
                 broken.set()
                 return
@@ -198,6 +201,12 @@ def _one_thread() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+def _ready(fn: Callable[..., Any]) -> None:
+    """Nothing: ``fn`` arrives by name, so unpickling it has imported its module (``distillhub.evaluate.core`` and
+    what it imports, a second or so) before the helper is handed its first job, while this process works."""
+    del fn
 
 
 # The helper processes of ``processes="auto"``, kept between runs: a spawned process imports torch and the

@@ -44,6 +44,7 @@ class Experiment:
     convergence: bool = False
     runs: list[dict[str, str]] = field(default_factory=list)
     within: list[dict[str, Any]] = field(default_factory=list)  # comparison: {column, paper, sigmas} checks
+    details: list[str] = field(default_factory=list)  # comparison: what each cell shows after mean ± std (DETAILS)
     fidelity: dict[str, Any] = field(default_factory=dict)  # fidelity: FidelitySettings fields, plus ppo: {...}
 
     @property
@@ -57,6 +58,7 @@ class Experiment:
 
 
 _KINDS = ("table", "arch-grid", "random-agent", "comparison", "cost", "fidelity")
+DETAILS = ("size", "epochs", "time")  # a comparison cell's learners x episodes, its set's (meta-)epochs, training time
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -84,7 +86,7 @@ _MAX_DEFINITION_BYTES = MAX_TEXT_BYTES
 
 
 _LISTS = {"datasets": dict, "distributions": str, "tasks": str, "notes": str, "rows": dict, "columns": str,
-          "runs": dict, "within": dict}
+          "runs": dict, "within": dict, "details": str}
 
 
 _SCALARS: dict[str, type | tuple[type, ...]] = {
@@ -137,6 +139,9 @@ def _check_definition(d: dict[str, Any], path: Path) -> None:
         check_name(e["source"], f"{path}: `datasets[{i}].source`")
         if not isinstance(e.get("label", ""), str) or set(e) - {"label", "source"}:
             raise bad(f"`datasets[{i}]` takes a string `label` and a `source`, got {sorted(map(str, e))}")
+    unknown_details = [v for v in d.get("details") or [] if v not in DETAILS]
+    if unknown_details:
+        raise bad(f"`details` takes {', '.join(DETAILS)}, got {', '.join(map(shown, unknown_details))}")
     if d.get("mirror"):
         check_name(d["mirror"], f"{path}: `mirror`")
     # a repeated row or column would be two cells in one place of the table

@@ -4,6 +4,7 @@ datasets and training runs, cost, fidelity studies) computed and written to ``ev
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ from distillhub.executors.base import Executor, Job
 from distillhub.experiments.definition import Experiment, dataset_ref
 from distillhub.experiments.reuse import cell_key, saved_cell, saved_rows
 from distillhub.learners.spec import LearnerSpec
+from distillhub.references import recorded_result
 from distillhub.tasks import parse_task
 
 __all__ = ["convergence_epoch", "run_experiment", "within_paper", "write_results"]
@@ -111,13 +113,36 @@ def write_results(exp: Experiment, long: pd.DataFrame, wide: pd.DataFrame, out_d
     return paths + ([Path(png)] if png else [])
 
 
+RUN_SUMMARY_KEYS = ("algorithm", "task", "epochs", "seconds", "seconds_per_epoch", "datapoints", "result", "hardware")
+"""What a table reads from a run's ``run.json`` (:func:`distillhub.distill.runlog.write_run_summary` writes them all)."""
+
+
 def _run_summary(exp: Experiment, ref: str) -> dict[str, Any]:
+    """The ``run.json`` of the run folder (or file) ``ref``, read through :func:`distillhub.safeload.read_json` (a
+    FIFO, a 2 GB file or a document nested 20,000 deep is one line) and checked to hold what a table reads."""
+    from distillhub.errors import path_kind
+    from distillhub.safeload import read_json
+
     path = exp.resolve(ref)
     path = path / "run.json" if path.is_dir() else path
-    if not path.is_file():
+    if path_kind(path) in ("nothing", "a broken symbolic link"):
         raise DistillhubError(f"{exp.path}: run summary {path} not found (a distillation or `distillhub rl` run "
                               "writes OUT/run.json; copy it with its curves into eval/distillation/)")
-    return json.loads(path.read_text())
+    where = f"{exp.path}: run summary {path}"
+    summary = read_json(path, what=where, kind="run summary (run.json)", error=DistillhubError)
+    if not isinstance(summary, dict):
+        raise DistillhubError(f"{where} is not a run summary: expected a JSON object, got {type(summary).__name__}")
+    missing = [k for k in RUN_SUMMARY_KEYS if k not in summary]
+    if missing:
+        raise DistillhubError(f"{where} lacks {', '.join(missing)}: is it a run's run.json? (distillhub writes "
+                              f"{', '.join(RUN_SUMMARY_KEYS)})")
+    result, seconds = summary["result"], summary["seconds"]
+    mean = result.get("mean") if isinstance(result, dict) else None
+    if (not isinstance(mean, (int, float)) or isinstance(mean, bool) or not isinstance(seconds, (int, float))
+            or isinstance(seconds, bool)):
+        raise DistillhubError(f"{where}: `result` must be an object with a numeric `mean` and `seconds` a number, got "
+                              f"result {str(result)[:80]!r} and seconds {str(seconds)[:40]!r}")
+    return summary
 
 
 def _runs_row(exp: Experiment, refs: str | list[str], where: str) -> dict[str, Any]:
@@ -155,10 +180,14 @@ def convergence_epoch(evals: list[list[float]], fraction: float = 0.9) -> int | 
 def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: str | Executor | None = None,
                 saved: list[dict[str, Any]] | None = None):
     """Rows x columns where each cell is ``random: TASK``, ``dataset: REF`` (evaluated now, with
-    ``distribution``, ``obs_norm``, ``max_steps``, ``precision`` and ``pipeline``), ``run: FOLDER``
-    (the final result in its run.json), or ``paper: {mean, std, n_learners, n_episodes}`` (a published
-    number, quoted). With ``saved`` rows, a random or dataset cell found there (:func:`saved_cell`) is
-    copied, not evaluated; ``long.attrs["reused"]`` counts them."""
+    ``distribution``, ``obs_norm``, ``max_steps``, ``precision`` and ``pipeline``), ``card: REF`` (the result
+    recorded on the dataset's card, not evaluated: see :func:`_card_row`; with ``run: FOLDER``, that run's curve
+    gives the epochs to convergence), ``run: FOLDER`` (the final result in its run.json), ``runs: [FOLDER, ...]``
+    or ``paper: {mean, std, n_learners, n_episodes}`` (a published number, quoted). With ``saved`` rows, a random
+    or dataset cell found there (:func:`saved_cell`) is copied, not evaluated; ``long.attrs["reused"]`` counts
+    them. The definition's ``details`` (``size``, ``epochs``, ``time``: :func:`_cell_details`) append each cell's
+    learners x episodes, the (meta-)epochs of its set and its run's training time to the wide cell, so a reader sees
+    which cells are small ones; every declared column is shown, "—" where no row has a cell in it."""
     long_rows: list[dict[str, Any] | None] = []
     keys: dict[int, str | None] = {}
     reused = 0
@@ -187,15 +216,21 @@ def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: st
             quoted = cell["paper"]
             row = {"mean": quoted["mean"], "std": quoted.get("std"), "n_learners": quoted.get("n_learners"),
                    "n_episodes": quoted.get("n_episodes"), "note": "the paper's number, quoted"}
+        elif "card" in cell:
+            row = _card_row(exp, cell["card"], f"{label} / {col}")
+            if "run" in cell:  # the run that made the set: its curve, for the epochs to convergence
+                conv[(label, col)] = convergence_epoch(_run_summary(exp, cell["run"]).get("periodic_evaluations") or [])
         elif "runs" in cell:
             row = _runs_row(exp, cell["runs"], f"{label} / {col}")
         elif "run" in cell:
             summary = _run_summary(exp, cell["run"])
             row = {**summary["result"], "seconds": summary["seconds"], "note": f"{summary['algorithm']} run, "
-                   f"{summary['epochs']} epochs in {summary['seconds']:.0f} s on {summary['hardware']}"}
+                   f"{summary['epochs']} epochs in {summary['seconds']:.0f} s on {summary['hardware']}",
+                   "source": cell["run"], "algorithm": summary.get("algorithm"), "epochs": summary.get("epochs"),
+                   "selected_epoch": summary.get("selected_meta_epoch"), "train_seconds": summary.get("seconds")}
             conv[(label, col)] = convergence_epoch(summary.get("periodic_evaluations") or [])
         else:
-            raise DistillhubError(f"{exp.path}: cell {label} / {col} needs one of random, dataset, run, runs, paper")
+            raise DistillhubError(f"{exp.path}: cell {label} / {col} needs one of random, dataset, card, run, runs, paper")
         if row is None:
             evaluated.append(len(long_rows))
         long_rows.append(None if row is None else {**row, "dataset": label, "distribution": col})
@@ -209,7 +244,12 @@ def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: st
     if saved is not None:
         long.attrs["reused"] = (reused, len(keys))
     wide = pivot(long, index="dataset", columns="distribution", order=[r["label"] for r in exp.rows])
-    wide = wide[[c for c in exp.columns if c in wide.columns]].fillna("—")
+    if exp.details:
+        for done in (r for r in long_rows if r is not None):
+            text = _cell_details(done, exp.details)
+            if text:
+                wide.loc[done["dataset"], done["distribution"]] += f" ({text})"
+    wide = wide.reindex(columns=exp.columns).astype(object).fillna("—")  # a declared column with no cell: "—"
     if exp.within:
         counts = {}
         for check in exp.within:
@@ -224,6 +264,53 @@ def _comparison(exp: Experiment, opts: EvalOptions, progress: bool, executor: st
                                   for lab in wide.index} for c in wide.columns})
         wide = pd.concat([wide, extra])
     return long, wide
+
+
+def _card_row(exp: Experiment, ref: str, where: str) -> dict[str, Any]:
+    """A ``card:`` cell: the result recorded on the dataset's card (its ``lambda`` row), copied, not evaluated, so
+    that the table follows the card (an Atari card's result is minutes of emulator time, measured once by whoever
+    wrote the card) and cannot disagree with it. The note says what the card records of the measurement: learners
+    x episodes, the evaluation seed, and the seed that selected the set where the card names it."""
+    ds = dataset_ref(exp, {"source": ref})
+    result = recorded_result(ds.card.meta)
+    if result is None:
+        raise DistillhubError(f"{exp.path}: cell {where}: the card of {ref} records no result; evaluate it with "
+                              f"`{{dataset: {ref}}}` instead")
+    prov = ds.card.meta.get("provenance") or {}
+    size = f"{result.get('n_learners')} x {result.get('n_episodes')} at evaluation seed {result.get('seed')}"
+    picked = (f"; the set was selected at seed {result['selection_seed']}" if result.get("selection_seed") is not None
+              else "; the card does not say which seed selected the set")
+    keep = ("mean", "std", "iqm", "ci_low", "ci_high", "n_learners", "n_episodes", "seed", "seconds", "protocol",
+            "selection_seed")
+    return {**{k: result[k] for k in keep if k in result}, "source": ds.name,
+            "algorithm": prov.get("algorithm"), "epochs": prov.get("meta_epochs"),
+            "selected_epoch": prov.get("selected_meta_epoch"), "train_seconds": prov.get("wall_time_s"),
+            "note": f"the result on the card of {ds.name} ({size}{picked}), not re-evaluated"}
+
+
+def _whole(v: Any) -> int | None:
+    """A count read from a row (None, NaN: a pandas gap, or missing: None)."""
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else int(v)
+
+
+def _cell_details(row: dict[str, Any], details: list[str]) -> str:
+    """What a comparison's ``details`` add after a cell's ``mean ± std``: ``size`` gives its learners x episodes
+    (``32 x 2``), ``epochs`` the (meta-)epochs of its set (``meta-epoch 900 of 1,786`` for a snapshot taken before
+    the run's end, ``849 meta-epochs`` for the last one, ``136 epochs`` for PPO), ``time`` the run's training wall
+    time (``100 min``); empty where the cell has none of them (a random agent has no epochs)."""
+    parts = []
+    n, m = _whole(row.get("n_learners")), _whole(row.get("n_episodes"))
+    if "size" in details and n is not None and m is not None:
+        parts.append(f"{n} x {m}")
+    epochs, picked = _whole(row.get("epochs")), _whole(row.get("selected_epoch"))
+    if "epochs" in details and epochs is not None:
+        unit = "meta-epoch" if row.get("algorithm") == "ppmo" else "epoch"
+        parts.append(f"{unit} {picked:,} of {epochs:,}" if picked is not None and picked != epochs
+                     else f"{epochs:,} {unit}s")
+    train = row.get("train_seconds")
+    if "time" in details and isinstance(train, (int, float)) and math.isfinite(train):
+        parts.append(f"{train / 60:,.0f} min")
+    return "; ".join(parts)
 
 
 def within_paper(exp: Experiment, long: pd.DataFrame, check: dict[str, Any]) -> tuple[str, dict[str, bool | None]]:

@@ -28,12 +28,13 @@ from typing import Any
 
 import pandas as pd
 
-from distillhub.errors import InvalidSettingsError
+from distillhub.errors import DistillhubError, InvalidSettingsError
 from distillhub.executors.base import Executor
 from distillhub.fidelity.batched_ppo import train_policies
 from distillhub.fidelity.ppo import PPOConfig, check_trainable, effective_config, shape_key, train_one
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_device
+from distillhub.safeload import read_json
 from distillhub.tasks import Task, task_from_dict
 
 __all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "curve_area", "ground_truth"]
@@ -71,12 +72,21 @@ def _path(task: Task, key: dict[str, Any]) -> Path:
     return cache_dir(task) / f"{digest}.json"
 
 
+MAX_ENTRY_BYTES = 64 << 20
+"""Largest ground-truth cache entry read: a return per scored episode and one per PPO epoch, about 20 bytes each
+(a million episodes are 20 MB); a bigger file there is not an entry distillhub wrote."""
+
+
 def _read(path: Path, key: dict[str, Any]) -> dict[str, Any] | None:
-    try:
-        entry = json.loads(path.read_text())
-    except (OSError, ValueError):
+    """The cached entry at ``path`` if it is the one for ``key``; None for a miss, and for an entry that cannot be
+    read within :mod:`distillhub.safeload`'s bounds (a FIFO, a huge or deeply nested file: trained again)."""
+    if not path.exists():
         return None
-    return entry if entry.get("key") == key else None
+    try:
+        entry = read_json(path, kind="ground-truth cache entry", max_bytes=MAX_ENTRY_BYTES)
+    except DistillhubError:
+        return None
+    return entry if isinstance(entry, dict) and entry.get("key") == key else None
 
 
 def _write(path: Path, entry: dict[str, Any]) -> None:

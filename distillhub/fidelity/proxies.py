@@ -298,6 +298,8 @@ def _calibrated_cell(cells: Sequence[CellResult], grid: Sequence[float]) -> Cell
     specs = first.specs
     chosen = np.empty(len(specs), dtype=np.float64)
     out = np.empty(len(specs), dtype=np.float64)
+    cut = np.stack([c.truncated if c.truncated is not None else np.zeros(len(specs), np.int64) for c in cells])
+    truncated = np.zeros(len(specs), dtype=np.int64)  # each learner's episodes that max_steps cut, at its multiplier
     order = _nearest_one_first(grid)  # among equal means the multiplier nearest 1; none finite: that one's scores
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -305,14 +307,14 @@ def _calibrated_cell(cells: Sequence[CellResult], grid: Sequence[float]) -> Cell
             idx = np.array([s == spec for s in specs])
             means = scores[order][:, idx].mean(axis=1)
             best = order[int(np.where(np.isfinite(means), means, -np.inf).argmax())]
-            out[idx], chosen[idx] = scores[best, idx], grid[best]
+            out[idx], chosen[idx], truncated[idx] = scores[best, idx], grid[best], cut[best, idx]
     counts = {m: int((chosen == m).sum()) for m in grid}
     picked = ", ".join(f"x{_fmt(m)}: {n}" for m, n in counts.items() if n)
     note = (f"inner lr calibrated per architecture over x{', x'.join(_fmt(m) for m in grid)} of the dataset's "
             f"({len(grid)} evaluations; learners at each: {picked})")
     return CellResult(first.dataset, f"{first.distribution} (lr calibrated)", first.n_learners, first.n_episodes,
                       first.seed, out, sum(c.seconds for c in cells), first.device, list(specs),
-                      "; ".join(n for n in (first.note, note) if n))
+                      "; ".join(n for n in (first.note, note) if n), truncated, first.max_steps)
 
 
 def _fmt(m: float) -> str:
@@ -330,7 +332,7 @@ def random_dataset(dataset: Dataset, *, seed: int = 0) -> Dataset:
     y = torch.randn(dataset.y.shape, generator=g)
     kept = {k: v for k, v in dataset.extras.items() if k in ("obs_mean", "obs_var", "y_logstd")}
     ds = Dataset.from_tensors(x, y, dataset.inner_lr, dataset.task, name=f"random-like-{dataset.name.split('/')[-1]}",
-                              provenance={"algorithm": "random", "seed": seed, "shape_of": dataset.name},
+                              provenance={"kind": "random", "algorithm": "random", "seed": seed, "shape_of": dataset.name},
                               description="standard-normal x and y of a distilled dataset's shape (a baseline)",
                               extras=kept)
     if "observation_normalisation" in dataset.card.meta:

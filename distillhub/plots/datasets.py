@@ -47,13 +47,26 @@ def _title(ds: Dataset, extra: str = "") -> str:
 
 
 CARTPOLE_VARS = ("$x$", r"$\dot{x}$", r"$\theta$", r"$\dot{\theta}$")
+MAX_AXES = 16
+"""Most cart-pole axes a picture draws (the first ones; the title says so). Each axis is four bars, two action
+bars and their tick labels in every instance's row: 16 are still readable, and a 25,000-axis set (an ``x`` of
+100,000 values) drawn whole would be 150,000 bars per row and take matplotlib many minutes."""
+MAX_TICKS = 40
+"""Most tick labels along a heatmap's feature axis (every ``d // 40``-th feature is named)."""
 
 
 def cartpole_figure(ds: Dataset, cap: int) -> Figure:
-    dims = int(ds.task.env_kwargs["dims"])
+    """Cart-pole: each instance's state as bars grouped per axis, its label as action probabilities, for the first
+    :data:`MAX_AXES` axes (the probabilities are softmax(y) over every action, so those shown may sum to less
+    than 1)."""
+    total = int(ds.task.env_kwargs["dims"])
+    dims = min(total, MAX_AXES)
     n, note = _shown(ds, cap)
-    x = ds.x[:n].numpy().reshape(n, dims, 4)
-    probs = softmax(ds.y[:n].numpy())
+    if dims < total:
+        note += f" (axes 1-{dims} of {total} shown)"
+    x = ds.x[:n].numpy().reshape(n, total, 4)[:, :dims]
+    every = softmax(ds.y[:n].numpy())  # over all 2 * total actions
+    probs = every[:, : 2 * dims]
     fig = new_figure(WIDTH_IN, 0.9 + 1.25 * n)
     axes = fig.subplots(n, 2, squeeze=False, sharex="col", gridspec_kw={"width_ratios": [3, 2]})
     lim = float(np.abs(x).max()) * 1.1 or 1.0
@@ -74,15 +87,26 @@ def cartpole_figure(ds: Dataset, cap: int) -> Figure:
         best = int(probs[i].argmax())
         ax_a.text(pos[best], min(probs[i, best] + 0.04, 0.93), f"{probs[i, best]:.2f}", ha="center", va="bottom",
                   fontsize=FONT - 1)
+        if dims < total:  # the most probable action may be on an axis left out: name it
+            top = int(every[i].argmax())
+            ax_a.text(0.98, 0.95, f"most probable of all {2 * total}: axis {top // 2 + 1} {'−+'[top % 2]} "
+                      f"({every[i, top]:.2g})", transform=ax_a.transAxes, ha="right", va="top", fontsize=FONT - 2)
         style_axes(ax_a)
-    axes[-1][0].set_xticks(groups, [f"axis {j + 1}" for j in range(dims)] if dims > 1 else ["cart-pole"])
-    axes[-1][1].set_xticks(pos, [f"{j + 1}{s}" for j in range(dims) for s in ("−", "+")] if dims > 1 else ["push −", "push +"])
+    if dims > 6:  # numbers, one per axis: "axis 12" and "12−", "12+" would overlap
+        axes[-1][0].set_xticks(groups, [str(j + 1) for j in range(dims)], fontsize=FONT - 1)
+        axes[-1][1].set_xticks(groups, [str(j + 1) for j in range(dims)], fontsize=FONT - 1)
+        axes[-1][0].set_xlabel("axis", fontsize=FONT)
+    else:
+        axes[-1][0].set_xticks(groups, [f"axis {j + 1}" for j in range(dims)] if dims > 1 else ["cart-pole"])
+        axes[-1][1].set_xticks(pos, [f"{j + 1}{s}" for j in range(dims) for s in ("−", "+")] if dims > 1
+                               else ["push −", "push +"])
     axes[0][0].set_title("state x (learner input)", fontsize=FONT + 1)
     axes[0][1].set_title("label: action probabilities softmax(y)", fontsize=FONT + 1)
     fig.legend(*axes[0][0].get_legend_handles_labels(), ncols=4, fontsize=FONT, loc="outside upper left",
                frameon=False, title="state variable of each axis:", title_fontsize=FONT, alignment="left")
     if dims > 1:
-        axes[-1][1].set_xlabel("axis, push direction", fontsize=FONT)
+        axes[-1][1].set_xlabel("axis, push direction" + (" (− left bar, + right bar)" if dims > 6 else ""),
+                               fontsize=FONT)
     fig.suptitle(_title(ds, note), fontsize=FONT + 2)
     return fig
 
@@ -217,7 +241,7 @@ def mujoco_figure(ds: Dataset, cap: int) -> Figure:
     lim_x = float(np.abs(x).max()) or 1.0
     im = ax_x.imshow(x, cmap="RdBu_r", vmin=-lim_x, vmax=lim_x, aspect="auto", interpolation="nearest")
     fig.colorbar(im, ax=ax_x, label="normalised state", pad=0.01).ax.tick_params(labelsize=FONT - 2)
-    step = max(1, d // 40)
+    step = max(1, d // MAX_TICKS)
     ax_x.set_xticks(range(0, d, step), obs_names[::step], rotation=90, fontsize=FONT - 2 if d <= 20 else FONT - 3)
     ax_x.set_ylabel("instance", fontsize=FONT)
     ax_x.tick_params(axis="y", labelsize=FONT - 1)
@@ -260,7 +284,8 @@ def flat_figure(ds: Dataset, cap: int) -> Figure:
     lim = float(np.abs(x).max()) or 1.0
     im = ax_x.imshow(x, cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto", interpolation="nearest")
     fig.colorbar(im, ax=ax_x, label="state", pad=0.01).ax.tick_params(labelsize=FONT - 2)
-    ax_x.set_xticks(range(d), [f"obs[{i}]" for i in range(d)], rotation=90, fontsize=FONT - 2)
+    step = max(1, d // MAX_TICKS)
+    ax_x.set_xticks(range(0, d, step), [f"obs[{i}]" for i in range(0, d, step)], rotation=90, fontsize=FONT - 2)
     ax_x.set_ylabel("instance", fontsize=FONT)
     ax_x.set_yticks(range(n))
     im = ax_y.imshow(probs, cmap="Greens", vmin=0, vmax=1, aspect="auto", interpolation="nearest")

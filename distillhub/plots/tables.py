@@ -68,8 +68,20 @@ def _grouped_bars(long: pd.DataFrame, *, index: str, columns: str, title: str,
     rows = list(dict.fromkeys(long[index]))
     present = list(dict.fromkeys(long[columns]))
     cols = [c for c in (order or ()) if c in present] + [c for c in present if c not in (order or ())]
-    colour = {c: OKABE_ITO[i % len(OKABE_ITO)] for i, c in enumerate(cols)}
-    hatch = {c: "//" if str(c).lower().startswith("paper") else None for c in cols}
+    def ours_of(c) -> str | None:
+        """The column a paper column (``X (paper)``) quotes the paper beside: ``X``, or ``X (...)`` (Table 2's
+        ``l = 0 (paper)`` beside ``l = 0 (full)``); None for any other column."""
+        text = str(c)
+        if not text.endswith(" (paper)"):
+            return None
+        base = text.removesuffix(" (paper)")
+        return next((str(o) for o in cols if str(o) == base or (str(o).startswith(f"{base} (") and o != c)), None)
+
+    colour: dict = {}
+    for c in cols:  # a paper column takes the colour of the column it stands beside, hatched
+        base = ours_of(c)
+        colour[c] = colour[base] if base in colour else OKABE_ITO[len(set(colour.values())) % len(OKABE_ITO)]
+    hatch = {c: "//" if str(c).lower().startswith("paper") or str(c).endswith(" (paper)") else None for c in cols}
     ncols = 4 if len(rows) > 6 else min(3, len(rows))
     nrows = math.ceil(len(rows) / ncols)
     fig = new_figure(WIDTH_IN, 1.2 + 2.0 * nrows + 0.18 * math.ceil(len(cols) / 3))

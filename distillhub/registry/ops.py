@@ -105,7 +105,19 @@ def search(text: str) -> pd.DataFrame:
 
 def show(name: str) -> dict[str, Any]:
     """The card of a registered dataset: ``{"meta", "body", "cached_path", "card_path"}``."""
-    ref = parse_dataset_ref(name)
+    try:
+        ref = parse_dataset_ref(name)
+    except InvalidNameError:
+        from distillhub.artifact import CARD_FILE, TENSORS_FILE
+
+        given = Path(name) if isinstance(name, str) else None
+        if given is not None and (path_kind(given / TENSORS_FILE) == "a file" or path_kind(given / CARD_FILE) == "a file"
+                                  or (given.suffix == ".pt" and path_kind(given) == "a file")):
+            folder = path_kind(given) == "a folder"
+            raise InvalidNameError(f"`{name}` is no dataset name but a dataset {'folder' if folder else 'file'}: show "
+                                   f"prints a registered dataset's card; `distillhub show {name} --plot` draws it"
+                                   + (f", and its card is {given / CARD_FILE}" if folder else ""), name=name) from None
+        raise
     if ref.hf:
         raise InvalidNameError(f"show takes a registered name; `{name}` is a Hugging Face repo: `distillhub pull "
                                f"{name}` then `distillhub show` its folder with --plot, or read its card on the Hub",
@@ -129,6 +141,8 @@ def pull(name: str, *, mirror: str | os.PathLike | None = None, progress: bool =
     """
     from distillhub.dataset import Dataset
 
+    if mirror is not None:  # named, so checked, even where it would go unused (a bundled or cached dataset)
+        mirror_dir(mirror)
     source, rev = open_source(name)
     target = source.resolve(rev, name)
     if not source.in_cache:  # bundled: read in place, with no lock, transfer or cache entry
@@ -195,6 +209,9 @@ def verify(names: list[str] | None = None) -> pd.DataFrame:
 
     from distillhub.artifact import TENSORS_FILE, sha256_file
 
+    if isinstance(names, str) or not (names is None or isinstance(names, (list, tuple))):
+        raise InvalidNameError(f"verify takes a list of dataset names (or None: every cached one), got "
+                               f"{type(names).__name__} {str(names)[:60]!r}", name=str(names)[:60])
     index = load_index()
     stale = cache.clean_stale_staging()
     entries = cache.cached_entries()

@@ -7,7 +7,6 @@ Nothing here touches the network or imports torch: cards are read as text, files
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,16 +14,20 @@ from typing import Any
 from urllib.parse import quote
 
 from distillhub.artifact import CARD_FILE, PREVIEW_FILE, TENSORS_FILE
-from distillhub.card import parse_card
+from distillhub.card import parse_card, read_card_text
 from distillhub.errors import DistillhubError, one_line
 from distillhub.references import Normalised, TaskReferences, normalise, recorded_result, references_for
 from distillhub.registry import cache
 from distillhub.registry.index import NAMESPACES, IndexEntry, index_dir, read_index_card
 from distillhub.registry.sources import source_for
+from distillhub.safeload import read_json, read_text
 
 __all__ = ["BrokenCard", "Catalogue", "DatasetView", "FidelityStudy", "ResultsTable", "Version", "collect_catalogue"]
 
 DEFAULT_RESULTS = Path("eval") / "results"
+MAX_RESULTS_BYTES = 16 << 20
+"""Largest results file (a table's Markdown, a fidelity study's JSON) the catalogue reads: a few hundred bytes per
+cell, and the largest grid has a few hundred cells; a bigger file, a FIFO or a device there is left out, warned."""
 # the paper's tables first, in their order; then the other committed results by name
 _TABLE_ORDER = ("table1", "table2", "table3", "table4", "table5", "random_agent")
 
@@ -208,8 +211,8 @@ def _versions(entry: IndexEntry, folder: Path | None, warnings: list[str]) -> li
         if p.parent != parent or p.name in found:
             continue
         try:
-            card = parse_card((p / CARD_FILE).read_text(encoding="utf-8"), source=str(p / CARD_FILE))
-        except (DistillhubError, OSError, UnicodeDecodeError) as exc:
+            card = parse_card(read_card_text(p / CARD_FILE), source=str(p / CARD_FILE))
+        except (DistillhubError, OSError) as exc:
             warnings.append(f"{p}: cached revision {p.name} of {entry.name} has no readable card ({one_line(str(exc))}); "
                             f"`distillhub rm {entry.name}@{p.name}` removes it")
             continue
@@ -259,9 +262,9 @@ def _studies(results: Path | None, known: set[str], warnings: list[str]) -> dict
         return out
     for path in sorted(results.glob("fidelity*.json")):
         try:
-            rows = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            warnings.append(f"{path}: not readable JSON ({exc.__class__.__name__}); its study is left out")
+            rows = read_json(path, kind="fidelity study's JSON", max_bytes=MAX_RESULTS_BYTES, error=DistillhubError)
+        except DistillhubError as exc:
+            warnings.append(f"{exc}; its study is left out")
             continue
         if not isinstance(rows, list):
             continue
@@ -291,9 +294,9 @@ def _tables(results: Path | None, warnings: list[str]) -> list[ResultsTable]:
     order = {n: i for i, n in enumerate(_TABLE_ORDER)}
     for md in sorted(results.glob("*.md"), key=lambda p: (order.get(p.stem, len(order)), p.stem)):
         try:
-            text = md.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            warnings.append(f"{md}: unreadable ({exc.__class__.__name__}); its table is left out")
+            text = read_text(md, kind="results table", max_bytes=MAX_RESULTS_BYTES, error=DistillhubError)
+        except DistillhubError as exc:
+            warnings.append(f"{exc}; its table is left out")
             continue
         files = {ext: md.with_suffix(f".{ext}") for ext in ("png", "csv", "json") if md.with_suffix(f".{ext}").is_file()}
         definition = results.parent / f"{md.stem}.yaml"

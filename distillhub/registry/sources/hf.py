@@ -73,25 +73,56 @@ def hf_error(exc: Exception, repo: str, revision: str | None, filename: str, *, 
     return SourceUnavailableError(f"cannot reach the Hugging Face Hub for hf://{repo}: {exc.__class__.__name__}")
 
 
-def _hub_file(repo: str, filename: str, revision: str | None, *, local_only: bool, force: bool = False) -> Path:
-    """``filename`` of the dataset repo in huggingface_hub's cache, downloaded there first if need be."""
-    from huggingface_hub import hf_hub_download
+def _too_large(repo: str, revision: str | None, filename: str, size: int, max_bytes: int) -> InvalidDatasetError:
+    from distillhub.limits import format_bytes
+
+    return InvalidDatasetError(f"hf://{repo}@{revision or 'main'}/{filename} is {format_bytes(size)}, larger than any "
+                               f"dataset card (at most {format_bytes(max_bytes)}): is it the right repo?",
+                               field=filename)
+
+
+def _hub_file(repo: str, filename: str, revision: str | None, *, local_only: bool, force: bool = False,
+              max_bytes: int | None = None) -> Path:
+    """``filename`` of the dataset repo in huggingface_hub's cache, downloaded there first if need be.
+
+    With ``max_bytes`` (a card: a few KB, where a repo could hold gigabytes under its name), a file not yet in that
+    cache is sized by the Hub's metadata (a HEAD request) and refused above it before any byte is downloaded; the
+    file in the cache is checked again (a server that sent no size, or another size than it announced)."""
+    from huggingface_hub import get_hf_file_metadata, hf_hub_download, hf_hub_url, try_to_load_from_cache
 
     hf_logger = logging.getLogger("huggingface_hub")  # its "Retrying in 8s" lines would break the one-line error
     level = hf_logger.level
     hf_logger.setLevel(logging.ERROR)
     try:
-        return Path(hf_hub_download(repo_id=repo, filename=filename, repo_type="dataset", revision=revision,
-                                    endpoint=hf_endpoint(), local_files_only=local_only, force_download=force))
+        cached = try_to_load_from_cache(repo, filename, revision=revision, repo_type="dataset")
+        if max_bytes is not None and not local_only and not isinstance(cached, str):
+            url = hf_hub_url(repo, filename, repo_type="dataset", revision=revision, endpoint=hf_endpoint())
+            size = get_hf_file_metadata(url, endpoint=hf_endpoint()).size
+            if size is not None and size > max_bytes:
+                raise _too_large(repo, revision, filename, size, max_bytes)
+        local = Path(hf_hub_download(repo_id=repo, filename=filename, repo_type="dataset", revision=revision,
+                                     endpoint=hf_endpoint(), local_files_only=local_only, force_download=force))
+    except InvalidDatasetError:
+        raise
     except Exception as exc:  # noqa: BLE001 - every client failure becomes one clear line
         raise hf_error(exc, repo, revision, filename, local_only=local_only) from None
     finally:
         hf_logger.setLevel(level)
+    if max_bytes is not None:
+        try:
+            size = local.stat().st_size
+        except OSError:
+            size = 0  # copy_verified names what is wrong with it
+        if size > max_bytes:
+            raise _too_large(repo, revision, filename, size, max_bytes)
+    return local
 
 
-def hf_download(repo: str, filename: str, dest: Path, sha256: str | None, *, revision: str | None) -> str | None:
+def hf_download(repo: str, filename: str, dest: Path, sha256: str | None, *, revision: str | None,
+                max_bytes: int | None = None) -> str | None:
     """Copy one file of a dataset repo to ``dest`` through huggingface_hub's cache, verifying ``sha256``;
-    returns the commit it came from.
+    returns the commit it came from. A file larger than ``max_bytes`` is refused, before it is downloaded
+    where the Hub says its size (see :func:`_hub_file`).
 
     A copy in that cache which fails the check (changed on disk since) is downloaded once more,
     unless offline; a second mismatch means the Hub itself serves other bytes than the card pins.
@@ -102,13 +133,13 @@ def hf_download(repo: str, filename: str, dest: Path, sha256: str | None, *, rev
         raise DistillhubError('hf:// sources need huggingface_hub: pip install "distillhub[hub]"') from None
     local_only = offline() or constants.HF_HUB_OFFLINE
     label = f"hf://{repo}@{revision or 'main'}/{filename}"
-    local = _hub_file(repo, filename, revision, local_only=local_only)
+    local = _hub_file(repo, filename, revision, local_only=local_only, max_bytes=max_bytes)
     try:
         copy_verified(local, dest, sha256, label=label)
     except ChecksumError:
         if local_only:
             raise
-        local = _hub_file(repo, filename, revision, local_only=False, force=True)
+        local = _hub_file(repo, filename, revision, local_only=False, force=True, max_bytes=max_bytes)
         copy_verified(local, dest, sha256, label=label)
     return local.parent.name if local.parent.parent.name == "snapshots" else None
 
@@ -117,10 +148,11 @@ def download_artifact(repo: str, revision: str | None, art: Path, sha: str | Non
     """dataset.safetensors and README.md of ``repo`` at ``revision`` into ``art`` (and the card's preview
     picture where the card embeds it); returns the commit they came from."""
     from distillhub.artifact import CARD_FILE, PREVIEW_FILE, TENSORS_FILE
+    from distillhub.limits import MAX_TEXT_BYTES
 
     commit = hf_download(repo, TENSORS_FILE, art / TENSORS_FILE, sha, revision=revision)
     pinned = commit or revision  # the card and picture of the very commit the tensors came from
-    hf_download(repo, CARD_FILE, art / CARD_FILE, None, revision=pinned)
+    hf_download(repo, CARD_FILE, art / CARD_FILE, None, revision=pinned, max_bytes=MAX_TEXT_BYTES)
     from distillhub.safeload import read_bytes
 
     try:  # a card too large or not a file is named when the artifact is verified; here it only has no picture

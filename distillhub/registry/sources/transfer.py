@@ -40,7 +40,11 @@ def mirror_dir(mirror: str | os.PathLike | None = None) -> Path | None:
         return None
     path = Path(value).expanduser()
     if not path.is_dir():
-        raise SourceUnavailableError(f"mirror folder {path} does not exist (from --mirror or DISTILLHUB_MIRROR)")
+        from distillhub.errors import path_kind
+
+        kind = path_kind(path)
+        what = "does not exist" if kind == "nothing" else f"is {kind}, not a folder"
+        raise SourceUnavailableError(f"mirror folder {path} {what} (from --mirror or DISTILLHUB_MIRROR)")
     return path
 
 
