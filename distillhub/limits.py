@@ -45,6 +45,10 @@ MAX_TEXT_BYTES = 1 << 20
 """Largest YAML or JSON text distillhub parses (a card, an index card, a search space, an experiment
 definition): the largest card shipped is a few KB; a 20 MB front matter would take a YAML parser 40 s."""
 
+MAX_PREVIEW_BYTES = 16 << 20
+"""The largest ``preview.png`` a pull downloads (a card's picture is tens of KB; a bigger file under that name is
+refused before its bytes are fetched, and the dataset pulls without it)."""
+
 MAX_DEPTH = 64
 """Deepest nesting of mappings and lists a parsed text may have (a card nests 4 levels; 20,000 would
 exhaust Python's stack)."""

@@ -23,7 +23,7 @@ n_episodes: 5
 seed: 0
 notes:
   - "Ours: 20 learners (or agents, or copies of the PPO policy) x 5 episodes per cell, actions sampled; std is across learners. (paper) columns: the paper's Table 4 (k = 64; mean ± std over 5 distillations or 5 RL agents; episodes per cell not stated), one decimal here (exact in the CSV/JSON)."
-  - "distillhub's distillation exists for Reacher-v4 (20 min), InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), Hopper-v4 (94 min, 7,853 meta-epochs), HalfCheetah-v4 (76 min, 10,100 meta-epochs) and Walker2d-v4 (104 min, 5,665 meta-epochs, the set of meta-epoch 4,725); RL (PPO) for the same five, each on the training time of its distillation (Reacher 20 min; InvertedDoublePendulum 39 min; Hopper 94 min; HalfCheetah 76 min) except Walker2d (62 min, 3,666 epochs, stopped early to free a core); epochs in the CSV/JSON notes: each one run on one core of this 2-core CPU (budgets in eval/distillation/*/run.json); '—' where none has been trained here yet (Ant, Humanoid, HumanoidStandup)."
+  - "distillhub's distillation exists for Reacher-v4 (20 min), InvertedDoublePendulum-v4 (39 min of training, 3,546 meta-epochs), Hopper-v4 (94 min, 7,853 meta-epochs), HalfCheetah-v4 (76 min, 10,100 meta-epochs) and Walker2d-v4 (104 min, 5,665 meta-epochs, the set of meta-epoch 4,725); RL (PPO) for the same five, each on the training time of its distillation (Reacher 20 min; InvertedDoublePendulum 39 min; Hopper 94 min; HalfCheetah 76 min) except Walker2d (62 min, 3,666 epochs, stopped early to free a core); epochs in the CSV/JSON notes: each one run on one core of this 2-core CPU (budgets in eval/distillation/*/run.json). Ant, Humanoid and HumanoidStandup have short first runs, not bundled (their run.json's final 20 x 5 at seed 0, the set chosen at the selection seed 1234): PPMO Ant 35 min (1,811 meta-epochs), Humanoid 20 min (983), HumanoidStandup 8 min; PPO Ant 25 min (1,161 epochs), Humanoid 15 min (685), HumanoidStandup 15 min. At these budgets the distilled sets are at the random agent's level (the curves in eval/distillation/ant-k64/ etc.; docs/experiments.md projects what longer runs need)."
   - "The authors' datasets ship no observation statistics, so two estimates of them each have a column: Full distillation (authors'), a 1000-step warm-up with a running normaliser, then frozen; (authors', fixed point), the learners' own fixed point (--obs-norm fixed-point: re-estimated from the states the trained learners visit until it moves less than 1%, see eval/mujoco_fixed_point.yaml, whose numbers these are to the last digit). The fixed point is better on Ant, HumanoidStandup and InvertedDoublePendulum, worse on Hopper, Humanoid and Walker2d; the warm-up lands within the paper on no environment, the fixed point on one (Ant)."
   - "'within paper ± 2 std': |ours - paper mean| <= 2 x the paper's std for that column."
 rows:
@@ -31,7 +31,9 @@ rows:
     cells:
       Random: {random: ant}
       Random (paper): {paper: {mean: -52, std: 88}}
+      RL (PPO): {run: distillation/ppo-ant-v4}
       RL (PPO) (paper): {paper: {mean: 3980, std: 669}}
+      Full distillation (distillhub): {run: distillation/ant-k64}
       Full distillation (authors'): {dataset: rl2sl/ant-k64, obs_norm: warmup}
       "Full distillation (authors', fixed point)": {dataset: rl2sl/ant-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 3115, std: 319}}
@@ -59,7 +61,9 @@ rows:
     cells:
       Random: {random: humanoid}
       Random (paper): {paper: {mean: 123, std: 37}}
+      RL (PPO): {run: distillation/ppo-humanoid-v4}
       RL (PPO) (paper): {paper: {mean: 631, std: 486}}
+      Full distillation (distillhub): {run: distillation/humanoid-k64}
       Full distillation (authors'): {dataset: rl2sl/humanoid-k64, obs_norm: warmup}
       "Full distillation (authors', fixed point)": {dataset: rl2sl/humanoid-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 544, std: 32}}
@@ -67,7 +71,9 @@ rows:
     cells:
       Random: {random: humanoidstandup}
       Random (paper): {paper: {mean: 34034, std: 3028}}
+      RL (PPO): {run: distillation/ppo-humanoidstandup-v4}
       RL (PPO) (paper): {paper: {mean: 104950, std: 53667}}
+      Full distillation (distillhub): {run: distillation/humanoidstandup-k64}
       Full distillation (authors'): {dataset: rl2sl/humanoidstandup-k64, obs_norm: warmup}
       "Full distillation (authors', fixed point)": {dataset: rl2sl/humanoidstandup-k64, obs_norm: fixed-point}
       Full distillation (paper): {paper: {mean: 138478, std: 6037}}

@@ -422,6 +422,24 @@ def test_a_card_of_ordinary_size_still_pulls(hf_env, monkeypatch):
     assert ds.k == 3 and (ds.path / "README.md").read_bytes() == (BUNDLED / "README.md").read_bytes()
 
 
+def test_an_oversized_hub_picture_is_left_out_and_the_data_still_pulls(hf_env, monkeypatch):
+    """The card's preview.png is capped too (limits.MAX_PREVIEW_BYTES): one 17 MB "picture" is refused from its
+    size, before a byte of it is fetched, with a warning, and the dataset pulls without it."""
+    from distillhub.limits import MAX_PREVIEW_BYTES
+    from distillhub.plots.previews import card_text_with_preview
+
+    card = card_text_with_preview((BUNDLED / "README.md").read_text(encoding="utf-8")).encode()
+    with HubServer() as hub:
+        rev = hub.commit_files("org/pic", {"dataset.safetensors": (BUNDLED / "dataset.safetensors").read_bytes(),
+                                           "README.md": card, "preview.png": b"\x89PNG" + b"0" * (17 << 20)})
+        monkeypatch.setenv("HF_ENDPOINT", hub.endpoint)
+        with pytest.warns(UserWarning, match=r"preview.png is 17.8 MB, larger than any card's picture .*pulled without the picture"):
+            ds = pull(f"hf://org/pic@{rev}", progress=False)
+        assert ("GET", f"/datasets/org/pic/resolve/{rev}/preview.png") not in hub.requests
+    assert MAX_PREVIEW_BYTES == 16 << 20
+    assert ds.k == 3 and not (ds.path / "preview.png").exists()
+
+
 # -------------------------------------------------------------------------- 4: a 100,000-wide dataset's picture
 def _wide(k: int = 3, dims: int = 25_000) -> Dataset:
     from distillhub.tasks import parse_task

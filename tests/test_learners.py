@@ -442,3 +442,28 @@ def test_init_is_seeded():
     c = MLPStack.init([LearnerSpec()], IN, OUT, torch.Generator().manual_seed(6))
     assert all(torch.equal(p, q) for p, q in zip(a.params, b.params))
     assert not torch.equal(a.params[0], c.params[0])
+
+
+def test_the_stack_size_changes_no_bit_of_a_cells_scores(monkeypatch):
+    """Issue 38: mixed widths are cut into stacks of at most 8 (16 before) to pad less inside a 25-learner chunk;
+    zero padding adds exact zeros to every sum, so a random-h cell's scores are the same bits with either size."""
+    import numpy as np
+
+    from distillhub.api import load
+    from distillhub.evaluate.core import evaluate
+    from distillhub.learners.stack import LearnerBatch
+
+    ds = load("cartpole-2d-k3")
+    now = evaluate(ds, "random-h", n_learners=30, n_episodes=3, seed=2)
+    init = LearnerBatch.init.__func__
+    sizes = []
+
+    def sixteen(cls, *args, **kwargs):
+        batch = init(cls, *args, **{**kwargs, "max_stack": 16})
+        sizes.append(max(st.n for st in batch.stacks))
+        return batch
+
+    monkeypatch.setattr(LearnerBatch, "init", classmethod(sixteen))
+    before = evaluate(ds, "random-h", n_learners=30, n_episodes=3, seed=2)
+    assert max(sizes) == 16  # the old layout did run
+    np.testing.assert_array_equal(now.scores, before.scores)

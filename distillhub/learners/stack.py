@@ -192,12 +192,15 @@ class LearnerBatch:
         generator: torch.Generator,
         *,
         device: torch.device | str = "cpu",
-        max_stack: int = 16,
+        max_stack: int = 8,
     ) -> LearnerBatch:
         """Initialise every learner (in the order given, so seeds mean the same thing) and stack them.
 
         Learners with several widths in one depth group are sorted by width and cut into stacks
-        of at most ``max_stack`` to keep padding small.
+        of at most ``max_stack`` to keep padding small. Eight, not the 16 of before: a protocol-v2 chunk
+        has 25 learners, and two stacks of a chunk's random-h widths (32..256) padded each to its widest
+        cost about a third more arithmetic than four; the scores are the same bits either way (zero padding
+        adds exact zeros to every sum; tested on Table 1's random-h cells).
         """
         # initialise in the caller's order so each learner's weights depend only on the generator
         single = [MLPStack.init([s], in_dim, out_dim, generator, device=device) for s in specs]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import re
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -74,10 +75,12 @@ def hf_error(exc: Exception, repo: str, revision: str | None, filename: str, *, 
 
 
 def _too_large(repo: str, revision: str | None, filename: str, size: int, max_bytes: int) -> InvalidDatasetError:
+    from distillhub.artifact import CARD_FILE
     from distillhub.limits import format_bytes
 
+    what = "dataset card" if filename == CARD_FILE else "card's picture"
     return InvalidDatasetError(f"hf://{repo}@{revision or 'main'}/{filename} is {format_bytes(size)}, larger than any "
-                               f"dataset card (at most {format_bytes(max_bytes)}): is it the right repo?",
+                               f"{what} (at most {format_bytes(max_bytes)}): is it the right repo?",
                                field=filename)
 
 
@@ -148,7 +151,7 @@ def download_artifact(repo: str, revision: str | None, art: Path, sha: str | Non
     """dataset.safetensors and README.md of ``repo`` at ``revision`` into ``art`` (and the card's preview
     picture where the card embeds it); returns the commit they came from."""
     from distillhub.artifact import CARD_FILE, PREVIEW_FILE, TENSORS_FILE
-    from distillhub.limits import MAX_TEXT_BYTES
+    from distillhub.limits import MAX_PREVIEW_BYTES, MAX_TEXT_BYTES
 
     commit = hf_download(repo, TENSORS_FILE, art / TENSORS_FILE, sha, revision=revision)
     pinned = commit or revision  # the card and picture of the very commit the tensors came from
@@ -161,9 +164,12 @@ def download_artifact(repo: str, revision: str | None, art: Path, sha: str | Non
         embeds = False
     if embeds:
         try:
-            hf_download(repo, PREVIEW_FILE, art / PREVIEW_FILE, None, revision=pinned)
+            hf_download(repo, PREVIEW_FILE, art / PREVIEW_FILE, None, revision=pinned, max_bytes=MAX_PREVIEW_BYTES)
         except (DatasetNotFoundError, SourceUnavailableError):  # a picture the repo lacks or that is out of reach:
             pass  # the data still pulls
+        except InvalidDatasetError as e:  # a picture too large to be one: the data still pulls, without it
+            warnings.warn(f"{e}; pulled without the picture", stacklevel=2)
+            (art / PREVIEW_FILE).unlink(missing_ok=True)
     return commit
 
 
