@@ -74,7 +74,8 @@ def test_the_shipped_references_are_those_the_committed_results_give():
     assert {"hopper", "ant", "centipede", "cartpole-2d"} <= set(refs)
     ant = references_for("ant")
     assert [(x.kind, x.origin, x.mean) for x in ant.points] == [("random", "paper", -52.0), ("random", "ours", -56.4938),
-                                                                ("rl", "paper", 3980.0)]
+                                                                ("rl", "paper", 3980.0), ("rl", "ours", 1326.0125)]
+    assert [p.origin for p in ant.pair()] == ["paper", "paper"]  # normalised by the paper's pair where published
     assert all(x.source.startswith("eval/results/") for r in refs.values() for x in r.points)
 
 
