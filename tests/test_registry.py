@@ -43,6 +43,19 @@ def test_every_index_card_loads_and_validates(path):
             assert known is not None and known["url"] == f["url"] and known["bytes"] == f["bytes"], f["url"]
 
 
+BUNDLED_CARDS = [p for p in CARDS if p.parent.name == "distillhub"]
+
+
+@pytest.mark.parametrize("path", BUNDLED_CARDS, ids=lambda p: p.stem)
+def test_a_bundled_datasets_index_card_states_what_its_own_card_states(path):
+    """`distillhub list`, `show` and the site read the index card; a re-measured dataset card (its results, its
+    fidelity block) must reach it (python scripts/make_cards.py)."""
+    meta = read_index_card(path, ROOT / "cards").card.meta
+    own = load_dataset(bundled_path(meta["source"]["path"])).card.meta
+    for key in ("results", "fidelity", "sha256", "provenance"):
+        assert meta.get(key) == own.get(key), f"{path.name}: `{key}` differs; run python scripts/make_cards.py"
+
+
 @pytest.mark.parametrize("path", CARDS, ids=lambda p: p.relative_to(ROOT / "cards").as_posix())
 def test_every_card_use_block_names_the_card_and_parses(path):
     """The commands a card's Use block shows are ones the CLI accepts (a paper card pulls, then evaluates)."""
@@ -225,3 +238,28 @@ def test_load_dataset_pulls_registered_names_on_first_use(reference_dir, monkeyp
     monkeypatch.delenv("DISTILLHUB_MIRROR")
     assert load_dataset("cartpole-2d-k3").name == "cartpole-2d-k3"  # ours, bundled
     assert index_dir() == ROOT / "cards"
+
+
+def test_list_sorts_and_filters_on_the_cards_fidelity_block(tmp_path):
+    """`distillhub list --sort fidelity` puts the dataset whose one-step score ranks architectures best first and
+    those without a study last; `--min-fidelity` keeps the studied ones at or above the threshold."""
+    index = tmp_path / "cards"
+    shutil.copytree(ROOT / "cards", index)
+    for name, rho in (("cartpole-2d-k3", 0.41), ("cartpole-5d-k6", 0.83)):
+        path = index / "distillhub" / f"{name}.md"
+        card = parse_card(path.read_text())
+        card.meta["fidelity"] = {"study": "test", "spearman": {"value": rho, "ci": [rho - 0.1, rho + 0.1]}}
+        path.write_text(render_card(card))
+    env = {"DISTILLHUB_INDEX": str(index)}
+    rows = json.loads(_cli("list", "--namespace", "distillhub", "--sort", "fidelity", "--json", env=env).stdout)
+    assert [r["name"] for r in rows[:2]] == ["distillhub/cartpole-5d-k6", "distillhub/cartpole-2d-k3"]
+    assert [r["fidelity"] for r in rows[:3]] == [0.83, 0.41, None]
+    kept = json.loads(_cli("list", "--min-fidelity", "0.5", "--json", env=env).stdout)
+    assert [r["name"] for r in kept] == ["distillhub/cartpole-5d-k6"]
+    table = _cli("list", "--min-fidelity", "0.4", env=env).stdout
+    assert "0.83" in table and "0.41" in table and "hopper" not in table
+    by_score = json.loads(_cli("list", "--namespace", "distillhub", "--sort", "lambda", "--json", env=env).stdout)
+    scores = [float(r["lambda"].split(" ")[0]) for r in by_score if r["lambda"]]
+    assert scores == sorted(scores, reverse=True) and len(scores) == len(BUNDLED_CARDS)
+    bad = _cli("list", "--min-fidelity", "1.5", check=False)
+    assert bad.returncode == 2 and "from -1 to 1" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

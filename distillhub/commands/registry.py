@@ -32,13 +32,56 @@ def _list_args(ls: Parser) -> None:
     ls.add_argument("--k", type=positive, help="only datasets with k instances")
     ls.add_argument("--namespace", choices=NAMESPACES, help="only this namespace")
     ls.add_argument("--tag", help="only datasets carrying this tag (e.g. atari, mujoco, paper)")
+    ls.add_argument("--min-fidelity", type=_rho, metavar="RHO",
+                    help="only datasets whose card records a fidelity study (`distillhub fidelity`) in which the "
+                         "one-step score's Spearman rho against RL training is at least RHO (-1 to 1)")
+    ls.add_argument("--sort", choices=SORT_KEYS, default="name",
+                    help="order of the rows: name (default), lambda or normalised (best score first), fidelity "
+                         "(highest Spearman rho first; datasets without a study last)")
     ls.add_argument("--json", action="store_true", help="print JSON")
+
+
+SORT_KEYS = ("name", "lambda", "normalised", "fidelity")
+
+
+def _rho(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not -1.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"a Spearman rho is a number from -1 to 1, got {text!r}")
+    return value
+
+
+def _sort(df, key: str):
+    """``df`` ordered by ``key`` (see SORT_KEYS), best first, rows without a value last, ties by name."""
+    if key == "name" or not len(df):
+        return df
+    import math
+
+    def number(v) -> float:  # a rho, or "1,234.5 ± 6.7" / "" -> the number before the ±; nan for none
+        if v is None or isinstance(v, float):
+            return math.nan if v is None else v
+        text = str(v).strip()
+        return float(text.split(" ")[0].replace(",", "")) if text else math.nan
+
+    values = [number(v) for v in df[key]]
+    order = sorted(range(len(df)), key=lambda i: (math.isnan(values[i]), 0.0 if math.isnan(values[i]) else -values[i],
+                                                  df["name"].iloc[i]))
+    return df.iloc[order].reset_index(drop=True)
 
 
 def run_list(args: argparse.Namespace) -> int:
     from distillhub.registry.ops import list_datasets
 
-    df = with_normalised(list_datasets(task=args.task, k=args.k, namespace=args.namespace, tag=args.tag))
+    df = with_normalised(list_datasets(task=args.task, k=args.k, namespace=args.namespace, tag=args.tag,
+                                       min_fidelity=args.min_fidelity))
+    df = _sort(df, args.sort)
+    if not args.json:
+        import pandas as pd
+
+        df = df.assign(fidelity=df["fidelity"].map(lambda v: "" if v is None or pd.isna(v) else f"{v:.2f}"))
     _print_frame(df.drop(columns=["tags", "reference"]) if not args.json else df, args.json, "no dataset matches")
     return 0
 

@@ -8,6 +8,7 @@ inside the functions that use them, so that importing this module imports neithe
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import os
 import shutil
 import tempfile
@@ -34,7 +35,7 @@ if TYPE_CHECKING:
 
     from distillhub.dataset import Dataset
 
-__all__ = ["cached_path", "dataset_tags", "list_datasets", "open_source", "pull", "push", "remove", "search", "show", "verify"]
+__all__ = ["cached_path", "dataset_tags", "fidelity_spearman", "list_datasets", "open_source", "pull", "push", "remove", "search", "show", "verify"]
 
 
 def dataset_tags(meta: dict[str, Any]) -> list[str]:
@@ -67,9 +68,21 @@ def cached_path(entry: IndexEntry, revision: str | None = None) -> Path | None:
     return source_for(entry).cached(revision)
 
 
+def fidelity_spearman(meta: dict[str, Any]) -> float | None:
+    """The one-step score's Spearman rho against RL training from a card's ``fidelity`` block (a fidelity study of
+    the dataset, :func:`distillhub.fidelity.fidelity_card_block`); None for a card without one or without a value."""
+    block = meta.get("fidelity")
+    rho = block.get("spearman") if isinstance(block, dict) else None
+    value = rho.get("value") if isinstance(rho, dict) else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+        return None
+    return float(value)
+
+
 def list_datasets(*, task: str | None = None, k: int | None = None, namespace: str | None = None,
-                  tag: str | None = None) -> pd.DataFrame:
-    """The index as a table, filtered by task name, k, namespace or tag."""
+                  tag: str | None = None, min_fidelity: float | None = None) -> pd.DataFrame:
+    """The index as a table, filtered by task name, k, namespace, tag or a least fidelity (the one-step score's
+    Spearman rho against RL training in the card's ``fidelity`` block: cards without one are left out)."""
     import pandas as pd
 
     rows = []
@@ -83,10 +96,14 @@ def list_datasets(*, task: str | None = None, k: int | None = None, namespace: s
             continue
         if tag and tag not in dataset_tags(m):
             continue
+        rho = fidelity_spearman(m)
+        if min_fidelity is not None and (rho is None or rho < min_fidelity):
+            continue
         rows.append({"name": name, "task": m["task"].get("name"), "k": m["k"], "encoder_level": m["encoder"].get("level", 0),
                      "source": e.source["kind"], "cached": cached_path(e) is not None, "lambda": _lambda_score(m),
-                     "tags": ",".join(dataset_tags(m))})
-    return pd.DataFrame(rows, columns=["name", "task", "k", "encoder_level", "source", "cached", "lambda", "tags"])
+                     "fidelity": rho, "tags": ",".join(dataset_tags(m))})
+    return pd.DataFrame(rows, columns=["name", "task", "k", "encoder_level", "source", "cached", "lambda", "fidelity",
+                                       "tags"])
 
 
 def search(text: str) -> pd.DataFrame:
