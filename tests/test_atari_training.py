@@ -293,3 +293,60 @@ def test_init_from_a_dataset_of_another_game_is_refused(tmp_path):
     assert proc.returncode == 2 and "SpaceInvadersNoFrameskip-v4" in proc.stderr and "Traceback" not in proc.stderr
     assert "A.L.E" not in proc.stdout + proc.stderr  # refused before any emulator started: the error is the only line
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def _ppo_run_folder(folder, game: str, learner: str = "mlp(L=2,h=64,act=tanh,init=orthogonal)"):
+    """A `distillhub rl atari` run folder as the run writes it, before any epoch (its checkpoint.pt)."""
+    from distillhub.distill.ppo import PPORun
+    from distillhub.distill.settings import PPOSettings
+
+    run = PPORun(PPOSettings(**{**family_defaults(PPOSettings, "atari"), "family": "atari", "game": game,
+                                "n_envs": 1, "n_steps": 4, "minibatch": 4, "learner": learner, "eval_every": 0}), folder)
+    run.checkpoint()
+    run.env.close()
+    return run
+
+
+def test_init_from_a_ppo_run_takes_its_policys_first_layers_as_the_encoder(tmp_path):
+    """Issue 35 part 4 (an optional ladder start, not the paper's setting): `--init-from` a `distillhub rl atari`
+    run folder makes the level-l encoder from the first l layers of its alpha_a policy, so the distilled encoder's
+    features above them give the PPO policy's own logits; x, y and the inner lr start as without `--init-from`."""
+    from distillhub.learners.cnn import cnn_learner_forward, encoder_forward
+
+    ppo = _ppo_run_folder(tmp_path / "ppo", "Pong")
+    base = {**family_defaults(PPMOSettings, "atari"), "family": "atari", "game": "Pong", "k": 4, "n_envs": 1,
+            "n_steps": 4, "encoder_level": 4, "meta_epochs": 0}
+    for level in (1, 4):
+        run = PPMORun(PPMOSettings(**{**base, "encoder_level": level, "init_from": str(tmp_path / "ppo")}),
+                      tmp_path / f"l{level}")
+        fresh = PPMORun(PPMOSettings(**{**base, "encoder_level": level}), tmp_path / f"fresh{level}")
+        assert sorted(run.data.encoder) == sorted(fresh.data.encoder) and len(run.data.encoder) == 2 * level
+        assert torch.equal(run.data.x, fresh.data.x) and torch.equal(run.data.y, fresh.data.y)
+        assert not torch.equal(run.data.encoder["encoder.conv0.weight"], fresh.data.encoder["encoder.conv0.weight"])
+        obs = torch.rand(3, 4, 84, 84, generator=torch.Generator().manual_seed(level))
+        with torch.no_grad():
+            enc = {k: v.detach() for k, v in run.data.encoder.items()}
+            above = tuple(p.detach() for p in ppo.params[2 * level:])
+            logits = cnn_learner_forward(above, encoder_forward(enc, obs, level), level, shared=True).squeeze(0)
+            torch.testing.assert_close(logits, ppo.policy(obs).reshape(logits.shape), rtol=1e-5, atol=1e-6)
+        run.env.close()
+        fresh.env.close()
+
+
+@pytest.mark.parametrize("case", ["other game", "not alpha_a", "level 0", "not a run"])
+def test_init_from_a_ppo_run_that_cannot_give_the_encoder_is_refused_in_one_line(tmp_path, case):
+    folder = tmp_path / "ppo"
+    if case == "not a run":
+        folder.mkdir()
+        torch.save({"weights": torch.zeros(2)}, folder / "checkpoint.pt")
+    else:
+        _ppo_run_folder(folder, "SpaceInvaders" if case == "other game" else "Pong",
+                        "nature_cnn(act=tanh)" if case == "not alpha_a" else "mlp(L=2,h=64,act=tanh,init=orthogonal)")
+    level = "0" if case == "level 0" else "3"
+    proc = run_cli("distill", "atari", "--game", "Pong", "--encoder-level", level, "--k", "4", "--init-from",
+                   str(folder), "--meta-epochs", "1", "--n-envs", "1", "--n-steps", "4", "--out", str(tmp_path / "run"),
+                   "--no-progress", check=False)
+    want = {"other game": "not Pong", "not alpha_a": "not alpha_a", "level 0": "--encoder-level 1..4",
+            "not a run": "not a `distillhub rl` run"}[case]
+    assert proc.returncode == 2 and want in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert "A.L.E" not in proc.stdout + proc.stderr and len(proc.stderr.strip().splitlines()) == 1

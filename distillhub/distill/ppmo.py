@@ -192,12 +192,16 @@ class PPMORun:
         """The run's settings as its card records them (:func:`~distillhub.distill.runlog.run_settings`)."""
         return run_settings(self)
 
-    def _init_source(self, ref: str) -> Dataset:
+    def _init_source(self, ref: str) -> Dataset | dict[str, torch.Tensor]:
         """The ``--init-from`` dataset (a run folder, a dataset folder or any name ``distillhub eval`` takes),
-        refused unless it is of this run's task, k and encoder depth."""
+        refused unless it is of this run's task, k and encoder depth; or, for a ``distillhub rl atari`` run
+        folder, the encoder its policy's first ``encoder_level`` layers make (:meth:`_ppo_encoder`)."""
         from distillhub.registry import load_dataset
 
-        run_dataset = Path(ref).expanduser() / "dataset"
+        folder = Path(ref).expanduser()
+        if (folder / "checkpoint.pt").is_file() and not (folder / "dataset" / "dataset.safetensors").is_file():
+            return self._ppo_encoder(folder)
+        run_dataset = folder / "dataset"
         src = load_dataset(run_dataset if (run_dataset / "dataset.safetensors").is_file() else ref)
         if (src.task.env_id, src.task.env_kwargs) != (self.task.env_id, self.task.env_kwargs):
             raise DistillhubError(f"--init-from: {ref} is a dataset for {src.task.name} ({src.task.env_id}), "
@@ -212,9 +216,58 @@ class PPMORun:
                                   f"run needs at least {self.s.encoder_level} ({hint})")
         return src
 
-    def _load_init(self, src: Dataset) -> None:
+    def _ppo_encoder(self, folder: Path) -> dict[str, torch.Tensor]:
+        """Layers ``[0, encoder_level)`` of the alpha_a policy a ``distillhub rl atari`` run (``folder``, its
+        ``checkpoint.pt``) has trained, in the distilled encoder's layout (an optional ladder start, not the
+        paper's setting: its code starts an encoder at random or from an earlier distillation). Refused in one
+        line, before any emulator starts, unless the run is PPO on this game with alpha_a (ReLU) and this run
+        has an encoder to take."""
+        from distillhub.learners.cnn import layer_shapes
+        from distillhub.learners.spec import LearnerSpec
+
+        where = f"--init-from: {folder}"
+        if self.task.family != "atari":
+            raise DistillhubError(f"{where} is a `distillhub rl` run folder; a {self.task.family} distillation starts "
+                                  "from a dataset (a distillation's run folder, a dataset folder or a name)")
+        if not self.s.encoder_level:
+            raise DistillhubError(f"{where} is a `distillhub rl atari` run, whose policy gives only an encoder; a "
+                                  "full distillation (--encoder-level 0) has none: pass --encoder-level 1..4")
+        try:
+            state = torch.load(folder / "checkpoint.pt", map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - any failure means the checkpoint is unusable
+            raise DistillhubError(f"{where}: checkpoint.pt is unreadable ({str(exc).splitlines()[0][:120]})") from None
+        saved = state.get("settings") if isinstance(state, dict) else None
+        params = state.get("params") if isinstance(state, dict) else None
+        if not isinstance(saved, dict) or "learner" not in saved or not isinstance(params, list):
+            raise DistillhubError(f"{where}: its checkpoint.pt is not a `distillhub rl` run's (no policy and settings); "
+                                  "pass a `distillhub rl atari` run folder or a dataset")
+        if saved.get("family") != "atari" or str(saved.get("game")).lower() != self.s.game.lower():
+            got = saved.get("game") if saved.get("family") == "atari" else f"the {saved.get('family')} family"
+            raise DistillhubError(f"{where} is a run of {got}, not {self.s.game}: start from a run of the same game")
+        spec = LearnerSpec.parse(str(saved["learner"]))
+        shapes = [(1, *shape) if kind == "conv" else (1, shape[1], shape[0]) for kind, shape in
+                  layer_shapes(self.task.n_actions)]
+        got_shapes = [tuple(p.shape) for p in params[::2] if isinstance(p, torch.Tensor)]
+        if (spec.family == "nature_cnn" and spec.act != "relu") or got_shapes != shapes:
+            raise DistillhubError(f"{where} trained `{spec}`, not alpha_a (the Nature CNN with ReLU) on "
+                                  f"{self.task.n_actions} actions; the encoder takes alpha_a's layers")
+        enc: dict[str, torch.Tensor] = {}
+        for i in range(self.s.encoder_level):
+            name = f"conv{i}" if i < 3 else f"fc{i - 3}"
+            w, b = params[2 * i][0], params[2 * i + 1][0]
+            enc[f"encoder.{name}.weight"] = (w if i < 3 else w.T).float().contiguous()
+            enc[f"encoder.{name}.bias"] = b.float().contiguous()
+        return enc
+
+    def _load_init(self, src: Dataset | dict[str, torch.Tensor]) -> None:
         """Start from another dataset: its x, y, inner lr (and y_logstd), and the first
-        ``encoder_level`` layers of its encoder (the ladder: level l starts from level l + 1)."""
+        ``encoder_level`` layers of its encoder (the ladder: level l starts from level l + 1); or from a PPO
+        run's encoder (:meth:`_ppo_encoder`), with x, y and the inner lr drawn as without ``--init-from``."""
+        if isinstance(src, dict):
+            with torch.no_grad():
+                for key, value in src.items():
+                    self.data.encoder[key].copy_(value)
+            return
         tensors = {"x": src.x, "y": src.y, "inner_lr": src.inner_lr, **src.extras}
         tensors.setdefault("y_logstd", torch.zeros(1, self.task.n_actions))
         self.data.load(tensors)
@@ -417,6 +470,10 @@ class PPMORun:
         }
         if self.s.init_from:
             ds.card.meta["provenance"]["initialised_from"] = self.s.init_from
+            folder = Path(self.s.init_from).expanduser()
+            if (folder / "checkpoint.pt").is_file() and not (folder / "dataset" / "dataset.safetensors").is_file():
+                ds.card.meta["provenance"]["encoder_from"] = ("a `distillhub rl atari` run's alpha_a policy, its first "
+                                                              f"{self.s.encoder_level} layers (not the paper's setting)")
         ds.card.meta["description"] = (
             f"Distilled by distillhub's PPMO on {self.task.env_id} for the `{self.s.distribution}` learner distribution"
             + (f", above a distilled encoder of {self.s.encoder_level} layer(s)." if self.s.encoder_level else ".")

@@ -335,7 +335,8 @@ class PPMOSettings(_Common):
     init_from: str = ""
     """Start from this dataset (x, y, inner lr and the first encoder_level encoder layers): a run folder, a
     dataset folder or a name such as centipede-k10-l4, e.g. the dataset of a level-(l+1) run for the
-    encoder-rollback ladder."""
+    encoder-rollback ladder. On Atari also a `distillhub rl atari` run folder of the same game: the first
+    encoder_level layers of its alpha_a policy become the encoder (not the paper's setting)."""
     final_learners: int = 100
     """Learners in the final evaluation written to the card."""
     final_episodes: int = 100
