@@ -6,6 +6,8 @@
 >>> dh.score(trained, ds, episodes=20)                   # pandas DataFrame
 >>> dh.evaluate(ds, ["lambda", "random-h"], n_learners=100)
 >>> dh.fidelity(ds, n_archs=20, seeds=2).table()        # one-step score vs PPO ranking of architectures
+>>> bench = dh.build_benchmark("eval/fidelity_gt.yaml")  # a tabular NAS benchmark from the study's cached runs
+>>> dh.replay_benchmark(bench, ["random", "asha", "screen"]).markdown()  # regret against PPO compute
 
 The names are bound on first use (PEP 562), so ``import distillhub`` (and ``distillhub --help``)
 imports neither torch nor pandas.
@@ -28,11 +30,15 @@ _LAZY: dict[str, tuple[str, str]] = {
     "DistillhubError": ("distillhub.errors", "DistillhubError"),
     "EvalOptions": ("distillhub.evaluate.options", "EvalOptions"),
     "LearnerSpec": ("distillhub.learners.spec", "LearnerSpec"),
+    "TabularBenchmark": ("distillhub.fidelity.nasbench.table", "TabularBenchmark"),
+    "build_benchmark": ("distillhub.experiments.nasbench", "build_benchmark"),
     "evaluate_grid": ("distillhub.api", "evaluate_grid_df"),
     "get_distribution": ("distillhub.learners.distributions", "get_distribution"),
     "import_legacy": ("distillhub.api", "import_legacy"),
     "load": ("distillhub.api", "load"),
+    "load_benchmark": ("distillhub.fidelity.nasbench.table", "load_benchmark"),
     "load_space": ("distillhub.learners.space", "load_space"),
+    "replay_benchmark": ("distillhub.fidelity.nasbench.replay", "replay"),
     "score": ("distillhub.api", "score"),
     "train": ("distillhub.api", "train"),
 }
@@ -52,14 +58,18 @@ __all__ = [
     "DistillhubError",
     "EvalOptions",
     "LearnerSpec",
+    "TabularBenchmark",
     "__version__",
+    "build_benchmark",
     "evaluate",
     "evaluate_grid",
     "fidelity",
     "get_distribution",
     "import_legacy",
     "load",
+    "load_benchmark",
     "load_space",
+    "replay_benchmark",
     "score",
     "train",
 ]
@@ -112,6 +122,9 @@ if TYPE_CHECKING:  # what a type checker and an IDE see: the calls (the subpacka
     from distillhub.dataset import Dataset
     from distillhub.errors import DistillhubError
     from distillhub.evaluate.options import EvalOptions
+    from distillhub.experiments.nasbench import build_benchmark
+    from distillhub.fidelity.nasbench.replay import replay as replay_benchmark
+    from distillhub.fidelity.nasbench.table import TabularBenchmark, load_benchmark
     from distillhub.fidelity.study import run_fidelity as fidelity
     from distillhub.learners.distributions import get_distribution
     from distillhub.learners.space import load_space

@@ -5,9 +5,11 @@ from __future__ import annotations
 import hashlib
 import os
 import stat
+import tempfile
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
-__all__ = ["CARD_FILE", "PREVIEW_FILE", "TENSORS_FILE", "file_problem", "sha256_file"]
+__all__ = ["CARD_FILE", "PREVIEW_FILE", "TENSORS_FILE", "file_problem", "save_folder", "sha256_file"]
 
 TENSORS_FILE = "dataset.safetensors"
 CARD_FILE = "README.md"
@@ -42,3 +44,35 @@ def sha256_file(path: str | os.PathLike) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def save_folder(path: str | os.PathLike, write: Callable[[Path], Iterable[str]], *, what: str = "artifact") -> Path:
+    """Write an artifact folder atomically: ``write(tmp)`` writes its files into a fresh temporary folder beside
+    ``path`` and returns their names; each then replaces its namesake in ``path`` (made if need be), so a reader
+    never sees half a file, and a failure leaves the old folder as it was. Files of ``path`` that ``write`` does
+    not name are kept. A file, device or FIFO where the folder belongs is refused with one line first."""
+    from distillhub.errors import DistillhubTypeError, OutputPathError
+
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+        raise DistillhubTypeError(f"saving a {what} takes a folder path (str or os.PathLike), got {path!r:.60}",
+                                  argument="path")
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise OutputPathError(f"cannot save the {what} to {folder}: it {file_problem(folder) or 'is a file'}; a {what} "
+                              "is a folder (name a new one)", path=str(folder))
+    parent = next((q for q in folder.absolute().parents if q.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise OutputPathError(f"cannot save the {what} to {folder}: {parent} is a file, not a folder", path=str(folder))
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    try:
+        names = list(write(tmp))
+        folder.mkdir(exist_ok=True)
+        for name in names:
+            os.chmod(tmp / name, 0o644)
+            os.replace(tmp / name, folder / name)
+    finally:
+        for p in tmp.glob("*"):
+            p.unlink()
+        tmp.rmdir()
+    return folder

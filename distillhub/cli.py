@@ -13,7 +13,7 @@ import sys
 # the user set is kept.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from distillhub.commands import curves, evaluate, fidelity, legacy, registry, site, training
+from distillhub.commands import curves, evaluate, fidelity, legacy, nasbench, registry, site, training
 from distillhub.commands.base import Command, Parser
 from distillhub.constants import DEBUG, env
 from distillhub.errors import DistillhubError, one_line
@@ -29,6 +29,7 @@ EPILOG = """examples:
   distillhub rl cartpole --dims 2
   distillhub rl mujoco --env Reacher-v4
   distillhub fidelity cartpole-2d-k3 --space mlp --n-archs 200 --ppo-steps 100000 --seeds 3 --jobs 2
+  distillhub nasbench build eval/fidelity_gt.yaml -o runs/nasbench-gt && distillhub nasbench replay runs/nasbench-gt
   distillhub table eval/table1.yaml --executor ray --ray-address auto
   distillhub distill cartpole --dims 2 --k 3 --seeds 0..4 --executor ray
   distillhub site -o site && distillhub site --serve
@@ -40,8 +41,8 @@ import and site; --out and -O are the old spellings). Set DISTILLHUB_DEBUG=1 to 
 # in the order `distillhub --help` lists them
 COMMANDS: dict[str, Command] = {c.name: c for c in (
     evaluate.EVAL, evaluate.TABLE, legacy.IMPORT, training.DISTILL, training.RL, registry.LIST, registry.SEARCH,
-    registry.SHOW, curves.CURVES, registry.PULL, registry.VERIFY, registry.RM, fidelity.FIDELITY, registry.PUSH,
-    site.SITE,
+    registry.SHOW, curves.CURVES, registry.PULL, registry.VERIFY, registry.RM, fidelity.FIDELITY, nasbench.NASBENCH,
+    registry.PUSH, site.SITE,
 )}
 
 

@@ -17,6 +17,7 @@ __all__ = [
     "DistillhubError",
     "DistillhubTypeError",
     "DistillhubValueError",
+    "GroundTruthNotCachedError",
     "InputBoundError",
     "InvalidArgumentError",
     "InvalidArgumentTypeError",
@@ -131,6 +132,18 @@ class DatasetNotFoundError(DistillhubError, FileNotFoundError):
     def __init__(self, message: str, *, name: str | None = None) -> None:
         super().__init__(message)
         self.name = name
+
+    def __str__(self) -> str:  # FileNotFoundError would otherwise format (errno, strerror)
+        return self.args[0]
+
+
+class GroundTruthNotCachedError(DistillhubError, FileNotFoundError):
+    """Ground truth asked for only from the cache (a tabular benchmark built from a study) that is not there;
+    ``study`` names the study whose run writes it, ``missing`` counts the (architecture, seed) entries absent."""
+
+    def __init__(self, message: str, *, study: str | None = None, missing: int = 0) -> None:
+        super().__init__(message)
+        self.study, self.missing = study, missing
 
     def __str__(self) -> str:  # FileNotFoundError would otherwise format (errno, strerror)
         return self.args[0]

@@ -6,6 +6,7 @@ library function and prints (:class:`~distillhub.commands.base.Command`).
 - :mod:`.training`: ``distill``, ``rl``;
 - :mod:`.registry`: ``list``, ``search``, ``show``, ``pull``, ``verify``, ``rm``, ``push``;
 - :mod:`.fidelity`: ``fidelity``;
+- :mod:`.nasbench`: ``nasbench build``, ``nasbench replay``;
 - :mod:`.curves`: ``curves``;
 - :mod:`.site`: ``site``.
 

@@ -37,7 +37,7 @@ from distillhub.limits import check_device
 from distillhub.safeload import read_json
 from distillhub.tasks import Task, task_from_dict
 
-__all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "curve_area", "ground_truth"]
+__all__ = ["GT_PROTOCOL", "cache_dir", "cache_key", "cached_runs", "curve_area", "ground_truth"]
 
 GT_PROTOCOL = "batched-ppo-v1"  # bump when training or scoring changes meaning: old entries stop matching
 ONE_BY_ONE_PROTOCOL = "ppo-run-v1"  # MuJoCo and gym: `distillhub rl`'s PPORun, one policy per job
@@ -221,6 +221,46 @@ def ground_truth(
                      "auc": curve_area(curve), "env_steps": e["env_steps"], "seconds": e["seconds"],
                      "cached": e["cached"]})
     return pd.DataFrame(rows)
+
+
+def cached_runs(
+    task: Task,
+    specs: Sequence[LearnerSpec | str],
+    *,
+    seeds: int | Sequence[int],
+    env_steps: int,
+    config: PPOConfig | None = None,
+    episodes: int = 20,
+    device: str = "cpu",
+    study: str | None = None,
+) -> dict[tuple[str, int], dict[str, Any]]:
+    """The cached ground-truth entries of every (spec, seed) of ``specs`` x ``seeds``, read only: nothing is
+    trained. Keyed by ``(spec string, seed)``, each entry holds ``score``, ``returns``, ``train_returns`` (the PPO
+    training return per rollout, None where no episode ended), ``env_steps`` and ``seconds``. The settings are
+    :func:`ground_truth`'s, so a study's entries are found with the study's own settings. A missing entry is
+    :class:`~distillhub.errors.GroundTruthNotCachedError`, naming ``study`` (the run that writes it)."""
+    from distillhub.errors import GroundTruthNotCachedError
+
+    config = effective_config(task, config or PPOConfig())
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    found: dict[tuple[str, int], dict[str, Any]] = {}
+    missing: list[tuple[str, int]] = []
+    for spec in dict.fromkeys(LearnerSpec.parse(s) if isinstance(s, str) else s for s in specs):
+        for seed in seed_list:
+            key = cache_key(task, spec, seed, env_steps=env_steps, config=config, episodes=episodes, device=device)
+            entry = _read(_path(task, key), key)
+            if entry is None:
+                missing.append((str(spec), seed))
+            else:
+                found[(str(spec), seed)] = entry
+    if missing:
+        run = f"run the study first (`distillhub table {study}` trains what is missing and resumes from the cache)" \
+            if study else "run the fidelity study that trains them first"
+        raise GroundTruthNotCachedError(
+            f"{len(missing)} of {len(missing) + len(found)} ground-truth runs of {task.name} are not in the cache "
+            f"{cache_dir(task)} (first: {missing[0][0]} seed {missing[0][1]}, {env_steps:,} PPO steps): {run}",
+            study=study, missing=len(missing))
+    return found
 
 
 def curve_area(train_returns: Sequence[float | None]) -> float:

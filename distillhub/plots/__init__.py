@@ -8,7 +8,8 @@ values. Sizes are in pixels at README width (800 px), and :func:`save_figure` wr
 figure's size (no tight bounding box), so a caller knows the picture it gets.
 
 By subject: :mod:`~distillhub.plots.base` (figures, palette, saving), :mod:`~distillhub.plots.datasets`,
-:mod:`~distillhub.plots.previews`, :mod:`~distillhub.plots.tables`, :mod:`~distillhub.plots.curves`.
+:mod:`~distillhub.plots.previews`, :mod:`~distillhub.plots.tables`, :mod:`~distillhub.plots.curves`,
+:mod:`~distillhub.plots.search`.
 The package draws what it is given: it sits below the task families, which call it.
 """
 
@@ -19,6 +20,7 @@ from distillhub.plots.base import OKABE_ITO, check_png_path, figure_pixels, save
 from distillhub.plots.curves import curves_figure
 from distillhub.plots.datasets import dataset_figure, flat_figure, mujoco_observation_names
 from distillhub.plots.previews import add_preview, card_text_with_preview, write_preview
+from distillhub.plots.search import regret_figure
 from distillhub.plots.tables import fidelity_figure, table_figure, table_plot_from_results, write_table_plot
 
 __all__ = [
@@ -33,6 +35,7 @@ __all__ = [
     "figure_pixels",
     "flat_figure",
     "mujoco_observation_names",
+    "regret_figure",
     "save_figure",
     "table_figure",
     "table_plot_from_results",
