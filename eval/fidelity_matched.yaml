@@ -1,4 +1,4 @@
-# Issue 32: the same study in a parameter-matched space, so that size cannot explain the ranking: the first 200
+# Issue 32: the same study in a parameter-matched space, so that size cannot explain the ranking: the first 100
 # distinct architectures of the `mlp` space's seed stream with 5,000 +- 15% parameters on 2-D cart-pole (alpha_c,
 # L=2 h=64, has 4,996), varying depth (1-4 hidden layers at the matching width), activation, init and output gain.
 # About 4% of the space's draws fall in the band, so sampling takes about 5,000 draws (a second or two).
@@ -7,12 +7,12 @@
 # (about 2 hours on a free machine), plus about 10 minutes of proxy cells. Resumes from the cache, and shares
 # nothing with fidelity_gt.yaml except the architectures both happen to draw.
 kind: fidelity
-title: "Parameter-matched fidelity: cartpole-2d-k3, 200 architectures of `mlp` with 5,000 +- 15% parameters, PPO 400k steps x 3 seeds"
+title: "Parameter-matched fidelity: cartpole-2d-k3, 100 architectures of `mlp` with 5,000 +- 15% parameters, PPO 400k steps x 3 seeds"
 datasets:
   - {source: cartpole-2d-k3}
 fidelity:
   space: mlp
-  n_archs: 200
+  n_archs: 100
   space_seed: 0
   param_budget: {target: 5000, tolerance: 0.15}
   ppo_steps: 400000

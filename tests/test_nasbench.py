@@ -57,6 +57,25 @@ def test_a_perfect_proxy_finds_the_best_with_one_run():
     assert worst.regret[0] == pytest.approx(100 * (120 - 10) / 120) and worst.compute_to(5.0) == bench.n_archs
 
 
+def test_the_auc_objective_judges_by_the_area_under_the_learning_curve():
+    """`--objective auc`: the best architecture is the one that learns fastest, not the one that ends highest. Here
+    the final returns are the truth of `synthetic` but every curve jumps from 1 to 100 at a rollout set by the reverse
+    order of the final returns, so the lowest final return has the largest area."""
+    bench = synthetic(n=6, rollouts=12)
+    order = np.argsort(np.argsort(-bench.scores[:, 0]))  # 0 for the best final return
+    for a in range(bench.n_archs):
+        jump = 1 + 2 * (bench.n_archs - 1 - order[a])  # the best final return jumps last
+        bench.curves[a, :, :] = np.where(np.arange(12) >= jump, 100.0, 1.0)
+    auc = bench.for_objective("auc")
+    assert auc.objective == "auc" and bench.for_objective("return") is bench
+    assert auc.best() != bench.best() and auc.best() == int(np.argmin(bench.scores[:, 0]))
+    by_area = replay(bench, ["screen"], proxy="perfect", replays=1, top_m=(1,), objective="auc").of("screen")[0]
+    assert by_area.regret[0] > 0  # the proxy ranks by final return: its favourite is not the fastest learner
+    assert replay(bench, ["random"], replays=1, objective="auc").of("random")[0].regret[-1] == 0.0
+    with pytest.raises(Exception, match="objective"):
+        bench.for_objective("speed")
+
+
 def test_random_search_regret_never_rises_and_spends_n_runs():
     bench = synthetic()
     for t in replay(bench, ["random"], replays=5).of("random"):

@@ -58,6 +58,9 @@ def _replay_args(p: Parser) -> None:
                    help="rollouts to successive halving's first rung (default E / eta^3, at least 1)")
     p.add_argument("--target", type=float, default=5.0,
                    help="the regret (%%) whose PPO compute to reach is reported (default 5)")
+    p.add_argument("--objective", choices=("return", "auc"), default="return",
+                   help="an architecture's result: return (its final return at the budget, default) or auc (the area "
+                        "under its PPO learning curve: how fast it learns); regret is measured in it")
     p.add_argument("--levels", type=_items(float, "numbers"), default=[], metavar="C,C,...",
                    help="PPO compute levels of the regret table, in full runs (default 0.25, 0.5, 1, 2, 5, ... up to N)")
     p.add_argument("-o", "--output", dest="out", metavar="PREFIX",
@@ -111,7 +114,7 @@ def run_nasbench(args: argparse.Namespace) -> int:
     bench = load_benchmark(args.benchmark)
     settings = ReplaySettings(replays=args.replays, seed=args.seed, proxy=args.proxy, top_m=tuple(args.top_m),
                               queries=args.queries, eta=args.eta, min_rollouts=args.min_rollouts, target=args.target,
-                              levels=tuple(args.levels))
+                              levels=tuple(args.levels), objective=args.objective)
     result = replay(bench, args.strategies, settings)
     print(result.markdown())
     if args.out:

@@ -66,6 +66,9 @@ class ReplaySettings:
     """Rollouts to successive halving's first rung (default E / eta^3, at least 1)."""
     target: float = 5.0
     """The regret (%) whose PPO compute to reach is reported."""
+    objective: str = "return"
+    """What an architecture's result is: ``return`` (the final score at the budget) or ``auc`` (the area under its
+    learning curve: how fast it learns); regret and the incumbent use it."""
     levels: tuple[float, ...] = ()
     """PPO compute levels of the regret table (default 0.25, 0.5, 1, 2, 5, 10, 20, 50, ... up to N, and N)."""
 
@@ -156,6 +159,7 @@ def replay(bench: TabularBenchmark, strategies: Sequence[str | Strategy] | None 
         strategies = [s for s in strategies.split(",") if s.strip()]
     chosen = make_strategies(list(strategies) if strategies is not None else list(DEFAULT_STRATEGIES), settings)
     settings.check(bench, proxy=any(isinstance(s, (Screen, TPE)) for s in chosen))
+    bench = bench.for_objective(settings.objective)
     bench.regret(0)  # regret undefined (nothing beats the random agent): one line before any replay
     filled = bench.filled_curves()
     trajectories = []
@@ -307,7 +311,9 @@ class ReplayResult:
         b, s = self.benchmark, self.settings
         return [
             f"Benchmark: {b.summary()}.",
-            f"Regret: {REGRET}.",
+            f"Regret: {REGRET}." + ("" if b.objective == "return" else " Here each run's result is the area under its "
+                                     "learning curve (the mean training return over its rollouts), not its final "
+                                     "return: `--objective auc`."),
             (f"PPO compute: 1.0 is one full PPO run ({b.ppo_steps:,} environment steps, {b.n_rollouts} rollouts) of "
              "one architecture with one seed; a run stopped early counts its share of rollouts. Proxy compute "
              "(screening, TPE's queries) is no PPO compute: it is reported beside it, in the study's seconds."),

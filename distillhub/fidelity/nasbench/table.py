@@ -55,6 +55,9 @@ REGRET = ("regret (%) = 100 x (best true mean return in the space - true mean re
           "which), so seed noise is part of every replay")
 """Regret as every replay reports it (0: the incumbent is the space's best; 100: no better than the random agent)."""
 
+OBJECTIVES = ("return", "auc")
+"""A run's result a search is judged by: the final return at the budget, or the area under the learning curve."""
+
 _ARRAYS = ("scores", "curves", "env_steps", "seconds", "n_params", "seeds")
 _PROXY_PREFIX = "proxy."
 
@@ -105,6 +108,9 @@ class TabularBenchmark:
     task_spec: dict[str, Any] = field(default_factory=dict)
     """The task as a card stores it (``Task.to_dict``)."""
     path: Path | None = None
+    objective: str = "return"
+    """What ``scores`` holds, each run's result: its final score (``return``) or the area under its learning curve
+    (``auc``, :meth:`for_objective`)."""
 
     def __post_init__(self) -> None:
         self.check(str(self.path / BENCHMARK_FILE) if self.path is not None else (self.name or "benchmark"))
@@ -157,6 +163,25 @@ class TabularBenchmark:
         return int(self.env_steps[-1])
 
     # ------------------------------------------------------------------ truth and regret
+    def for_objective(self, objective: str) -> TabularBenchmark:
+        """This benchmark with ``objective`` as each run's result: ``return`` (itself: the final score) or ``auc``
+        (the area under the run's learning curve, :func:`~distillhub.fidelity.groundtruth.curve_area`, the study's
+        second target: how fast an architecture learns). Regret, the incumbent and the observed results of full
+        runs then use it; successive halving still sees the training return at each rung."""
+        if objective == "return":
+            return self
+        if objective != "auc":
+            raise UnknownNameError("objective", objective, OBJECTIVES)
+        from dataclasses import replace
+
+        from distillhub.fidelity.groundtruth import curve_area
+
+        area = np.array([[curve_area(list(c)) for c in runs] for runs in self.curves], dtype=np.float64)
+        if not np.isfinite(area).all():
+            raise DistillhubValueError(f"benchmark {self.name or self.study}: a run's learning curve has no ended "
+                                       "episode, so it has no area; use --objective return")
+        return replace(self, scores=area, objective="auc")
+
     def true_mean(self) -> np.ndarray:
         """Each architecture's true return: its final score's mean over the benchmark's seeds."""
         return self.scores.mean(axis=1)
