@@ -1,5 +1,5 @@
-# Issue 32: a ground truth worth ranking, on 2-D cart-pole. The first 100 architectures of the built-in `mlp` space (the
-# same seed stream as fidelity.yaml's 200: a later run with n_archs 200 reads these from the cache), each
+# Issue 32: a ground truth worth ranking, on 2-D cart-pole. The first 60 architectures of the built-in `mlp` space (the
+# same seed stream as fidelity.yaml's 200: a later run with more reads these from the cache), each
 # trained by PPO for 400,000 environment steps (where PPO has learned: at the 100,000 of fidelity.yaml the best
 # architecture's mean return is 246 of 500) with 3 seeds, against cartpole-2d-k3's one-step score, the proxies
 # meant to survive scale (inner lr calibrated over 1/16..16, 5 SGD steps, 2,000-step episodes, two free
@@ -10,12 +10,12 @@
 # study took 30 minutes), plus about 10 minutes of proxy cells (each proxy is 200 one-step cells; the
 # calibration 4 more, the longer episodes up to 4x as long). Resumes from DISTILLHUB_CACHE/groundtruth.
 kind: fidelity
-title: "Ground truth worth ranking: cartpole-2d-k3, 100 architectures of `mlp`, PPO 400k steps x 3 seeds"
+title: "Ground truth worth ranking: cartpole-2d-k3, 60 architectures of `mlp`, PPO 400k steps x 3 seeds"
 datasets:
   - {source: cartpole-2d-k3}
 fidelity:
   space: mlp
-  n_archs: 100
+  n_archs: 60
   space_seed: 0
   ppo_steps: 400000
   seeds: 3

@@ -26,7 +26,8 @@ except ImportError:  # run from the project root as a package
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 BLOCKS = re.findall(r"```bash\n(.*?)```", README, flags=re.DOTALL)
-LONG = ("table", "distill", "rl", "fidelity")  # minutes-long jobs: tested through the same CLI with tiny budgets elsewhere
+LONG = ("table", "distill", "rl", "fidelity", "nasbench")  # minutes-long jobs, or (nasbench) a study's cached runs: tested
+# through the same CLI with tiny budgets elsewhere
 DOWNLOADERS = ("curl ", "wget ")
 
 
