@@ -363,16 +363,23 @@ def format_card_block(block: Any) -> str:
 
 def groups_markdown(archs: pd.DataFrame) -> str:
     """Where the one-step score of a study's ``archs`` (its ``-archs.csv``) mis-ranks, as a Markdown section:
-    :func:`distillhub.fidelity.metrics.group_ranking`'s rows, the largest rank shifts first."""
+    :func:`distillhub.fidelity.metrics.group_ranking`'s rows, the largest rank shifts first; for the return at the
+    budget, and again for the learning-curve area where ``archs`` holds it (``gt_auc_mean``)."""
     from distillhub.fidelity.metrics import group_ranking
 
-    g = group_ranking(archs).sort_values("rank_shift", ascending=False, key=lambda c: c.abs())
-    g = g.assign(group=[f"{f} = {v}" for f, v in zip(g.field, g.value, strict=True)])
-    table = g[["group", "n", "truth_mean", "proxy_mean", "rank_shift", "spearman_within"]].rename(columns={
-        "truth_mean": "mean RL return", "proxy_mean": "mean one-step score",
-        "rank_shift": "rank shift (one-step - RL percentile)", "spearman_within": "rho within"})
-    return ("## Where the one-step score mis-ranks, by architecture group\n\n"
-            "Rank shift: the group's mean percentile rank by the one-step score minus its rank by RL "
-            "(+0.30: the one-step score puts it 30 points above where RL puts it, over-rated; negative: "
-            "under-rated). Largest shifts first.\n\n"
-            + table.to_markdown(index=False, floatfmt=".2f") + "\n")
+    def section(truth: str, what: str, heading: str) -> str:
+        g = group_ranking(archs, truth=truth).sort_values("rank_shift", ascending=False, key=lambda c: c.abs())
+        g = g.assign(group=[f"{f} = {v}" for f, v in zip(g.field, g.value, strict=True)])
+        table = g[["group", "n", "truth_mean", "proxy_mean", "rank_shift", "spearman_within"]].rename(columns={
+            "truth_mean": f"mean RL {what}", "proxy_mean": "mean one-step score",
+            "rank_shift": "rank shift (one-step - RL percentile)", "spearman_within": "rho within"})
+        return (f"## {heading}\n\n"
+                "Rank shift: the group's mean percentile rank by the one-step score minus its rank by RL "
+                "(+0.30: the one-step score puts it 30 points above where RL puts it, over-rated; negative: "
+                "under-rated). Largest shifts first.\n\n"
+                + table.to_markdown(index=False, floatfmt=".2f") + "\n")
+
+    out = section("gt_mean", "return", "Where the one-step score mis-ranks, by architecture group")
+    if "gt_auc_mean" in archs.columns and archs["gt_auc_mean"].notna().any():
+        out += "\n" + section("gt_auc_mean", "curve area", "The same against the learning-curve area")
+    return out
