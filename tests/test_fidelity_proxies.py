@@ -55,6 +55,7 @@ from distillhub.fidelity.study import (
 from distillhub.learners.space import load_space
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import LearnerBatch
+from distillhub.registry import load_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = cartpole_task(2)
@@ -281,7 +282,7 @@ def test_evaluate_calibrated_keeps_each_architectures_best(ds, capsys):
 # ------------------------------------------------------------------------------------- the study
 STUDY = {"n_archs": 4, "seeds": 2, "ppo_steps": 8 * TINY.rollout_steps, "gt_episodes": 2, "learners": 1, "episodes": 2,
          "bootstrap": 20, "lr_grid": (0.25, 1.0, 4.0), "k_steps": 2, "horizon": 600, "bins": 2,
-         "param_budget": ParamBudget(5000, 0.3)}
+         "param_budget": ParamBudget(5000, 0.3), "small_step": 1 / 64}
 
 
 def test_a_study_is_bit_for_bit_deterministic_and_says_how_far_to_trust_it(tmp_path, monkeypatch):
@@ -304,8 +305,12 @@ def test_a_study_is_bit_for_bit_deterministic_and_says_how_far_to_trust_it(tmp_p
     assert all(3500 <= n <= 6500 for n in a.archs["n_params"]) and a.draws >= 4
     # both targets, every proxy, every metric
     assert set(a.metrics["target"]) == set(TARGETS) and set(a.metrics["metric"]) == set(METRICS)
-    assert {"one_step", "lr_calibrated", "k_step", "long_horizon", "combo_rank", "combo_binned", "random_data",
-            "n_params", "flops", "synflow", "noise_ceiling"} == set(a.metrics["key"])
+    assert {"one_step", "lr_calibrated", "small_step", "k_step", "long_horizon", "combo_rank", "combo_binned",
+            "random_data", "n_params", "flops", "synflow", "noise_ceiling"} == set(a.metrics["key"])
+    # the small-step proxy is the evaluator's one-step cell at the dataset's inner lr x 1/64
+    specs = [LearnerSpec.parse(x) for x in a.archs["spec"]]
+    small = one_step_scores(with_inner_lr(load_dataset("cartpole-2d-k3"), 1 / 64), specs, n_learners=1, n_episodes=2)
+    assert a.archs["small_step"].tolist() == small and "one-step, inner lr x0.015625" in a.table().index
     table = a.table()
     assert table.index[0] == "one-step score" and list(table["target"].unique()) == list(TARGETS.values())
     assert {"2-step score", "one-step, 600-step episodes", "partial rho | params"} <= {*table.index, *table.columns}

@@ -80,6 +80,8 @@ class FidelityResult:
             return f"{s.k_steps}-step score"
         if key == "long_horizon":
             return f"one-step, {s.horizon:,}-step episodes"
+        if key == "small_step":
+            return f"one-step, inner lr x{s.small_step:g}"
         return PROXIES[key]
 
     # ------------------------------------------------------------------ tables
@@ -220,6 +222,9 @@ class FidelityResult:
         if "lr_calibrated" in cols:
             out.append(f"inner lr calibrated: the best one-step score over the dataset's inner lr times "
                        f"{', '.join(f'{m:g}' for m in s.lr_grid)} ({len(s.lr_grid)}x the one-step cost)")
+        if "small_step" in cols:
+            out.append(f"small inner lr: the one-step score with the dataset's inner lr times {s.small_step:g} (the "
+                       "first step's direction without its size)")
         if "k_step" in cols:
             out.append(f"{s.k_steps}-step score: {s.k_steps} SGD steps on the dataset with its inner lr")
         if "long_horizon" in cols:

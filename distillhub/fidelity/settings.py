@@ -20,6 +20,7 @@ __all__ = ["METRIC_LABELS", "PROXIES", "TARGETS", "FidelitySettings", "settings_
 PROXIES = {
     "one_step": "one-step score",
     "lr_calibrated": "one-step, inner lr calibrated",
+    "small_step": "one-step, small inner lr",
     "k_step": "k-step score",
     "long_horizon": "one-step, longer episodes",
     "combo_rank": "combination: mean rank of one-step and params",
@@ -80,6 +81,10 @@ class FidelitySettings:
     lr_grid: tuple[float, ...] = LR_GRID
     """Inner-lr calibration proxy: multipliers of the dataset's inner lr (1/16,1/4,1,4,16), each architecture
     scored at each and its best kept; costs one one-step evaluation per multiplier besides 1 (off: none)."""
+    small_step: float = 0.0
+    """Small-step proxy: the one-step score with the dataset's inner lr times this multiplier (e.g. 0.015625,
+    1/64): the direction of the first step without its size, which ranks learning speed better on the matched
+    cart-pole study (docs/experiments.md); one more one-step evaluation (0: none)."""
     k_steps: int = 5
     """k-step proxy: SGD steps (2-10) on the dataset with its inner lr before scoring; one more one-step
     evaluation (0: none)."""
@@ -108,6 +113,7 @@ class FidelitySettings:
             "device": Rule(str, required=True),
             "k_steps": Rule(int, low=0, high=MAX_K_STEPS, note="0: none; 2 to 10 steps"),
             "horizon": Rule(int, low=0, note="0: none"), "bins": Rule(int, low=1, high=100),
+            "small_step": Rule(float, low=0, high=1, note="a multiplier of the inner lr below 1; 0: none"),
             "noise_ceiling": Rule(str, choices=("auto", "required")), "min_ceiling": Rule(float, low=0, high=1),
         })
         if self.k_steps == 1:

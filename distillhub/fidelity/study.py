@@ -47,6 +47,7 @@ from distillhub.fidelity.proxies import (
     random_dataset,
     rank_average,
     synflow,
+    with_inner_lr,
 )
 from distillhub.fidelity.result import (
     FidelityResult,
@@ -148,6 +149,11 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
         t0 = time.perf_counter()
         extra["lr_calibrated"], extra["lr_best"], _ = calibrated_scores(ds, specs, settings.lr_grid, one_step=one, **cells)
         seconds["lr_calibrated"] = time.perf_counter() - t0
+    if settings.small_step:
+        t0 = time.perf_counter()
+        extra["small_step"] = one_step_scores(with_inner_lr(ds, settings.small_step), specs,
+                                              desc=f"one-step scores, inner lr x{settings.small_step:g}", **cells)
+        seconds["small_step"] = time.perf_counter() - t0
     if settings.k_steps:
         t0 = time.perf_counter()
         extra["k_step"] = k_step_scores(ds, specs, settings.k_steps, **cells)
