@@ -376,5 +376,8 @@ def test_a_card_block_prints_in_a_few_lines():
         "  best proxy: one-step, inner lr calibrated (rho 0.61, partial | params 0.33)"]
     noisy = format_card_block({**block, "ground_truth": {**block["ground_truth"], "noise_ceiling": 0.62, "trusted": False}})
     assert "too noisy to rank (noise ceiling 0.62 < 0.8)" in noisy and "0.42" not in noisy.splitlines()[0]
+    area = format_card_block({**block, "spearman_auc": 0.25, "ground_truth": {**block["ground_truth"],
+                                                                             "noise_ceiling_auc": 0.84}})
+    assert "  learning-curve area (how fast PPO learns): one-step rho 0.25, noise ceiling 0.84" in area.splitlines()
     assert format_card_block({"spearman_one_step": 0.42}).startswith("fidelity (a study): one-step Spearman rho —")
     assert format_card_block("odd") == "fidelity: 'odd'"

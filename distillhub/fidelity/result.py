@@ -359,6 +359,9 @@ def format_card_block(block: Any) -> str:
                      f"({gt.get('protocol', '?')}), returns {num(get(gt, 'return', 'min'), 0)} to "
                      f"{num(get(gt, 'return', 'max'), 0)} (median {num(get(gt, 'return', 'median'), 0)}), {pct}% above "
                      f"the random agent ({num(gt.get('random_agent'), 1)}), noise ceiling {num(gt.get('noise_ceiling'))}")
+    if gt.get("noise_ceiling_auc") is not None or block.get("spearman_auc") is not None:
+        lines.append(f"  learning-curve area (how fast PPO learns): one-step rho {num(block.get('spearman_auc'))}, "
+                     f"noise ceiling {num(gt.get('noise_ceiling_auc'))}")
     best = block.get("best_proxy")
     if isinstance(best, dict) and best.get("name"):
         lines.append(f"  best proxy: {best['name']} (rho {num(best.get('spearman'))}, partial | params "
