@@ -26,6 +26,7 @@ fidelity:
   bootstrap: 1000
   jobs: 2
   lr_grid: [0.0625, 0.25, 1, 4, 16]
+  small_step: 0.015625
   k_steps: 5
   horizon: 2000
   bins: 4

@@ -341,7 +341,8 @@ def test_a_study_is_bit_for_bit_deterministic_and_says_how_far_to_trust_it(tmp_p
     assert block["study"] == "eval/fidelity_matched.yaml" and block["spearman"]["value"] == round(row.value, 3)
     assert block["ground_truth"]["noise_ceiling"] == round(c, 3) and block["ground_truth"]["trusted"] is True
     assert block["param_budget"] == {"target": 5000, "tolerance": 0.3}
-    assert block["best_proxy"]["key"] == a.best_proxy()[0]
+    assert block["best_proxy"]["key"] == lax.best_proxy(baselines=False)[0] and block["best_proxy"]["key"] not in (
+        "n_params", "flops", "synflow", "random_data") and block["best_proxy"]["target"] == "return at budget"
     assert set(block) >= {"ground_truth", "spearman", "partial_spearman", "top_k", "best_proxy"}
 
 

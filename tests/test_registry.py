@@ -261,5 +261,17 @@ def test_list_sorts_and_filters_on_the_cards_fidelity_block(tmp_path):
     by_score = json.loads(_cli("list", "--namespace", "distillhub", "--sort", "lambda", "--json", env=env).stdout)
     scores = [float(r["lambda"].split(" ")[0]) for r in by_score if r["lambda"]]
     assert scores == sorted(scores, reverse=True) and len(scores) == len(BUNDLED_CARDS)
+    # a study whose return is too noisy to rank lists the curve area's rho, where that is worth ranking, else none
+    path = index / "distillhub" / "cartpole-3d-k4.md"
+    card = parse_card(path.read_text())
+    card.meta["fidelity"] = {"spearman": {"value": -0.14}, "spearman_auc": 0.24,
+                             "ground_truth": {"trusted": False, "noise_ceiling_auc": 0.85, "min_ceiling": 0.8}}
+    path.write_text(render_card(card))
+    rows = json.loads(_cli("list", "--task", "cartpole-3d", "--namespace", "distillhub", "--json", env=env).stdout)
+    assert rows[0]["fidelity"] == 0.24
+    card.meta["fidelity"]["ground_truth"]["noise_ceiling_auc"] = 0.6
+    path.write_text(render_card(card))
+    rows = json.loads(_cli("list", "--task", "cartpole-3d", "--namespace", "distillhub", "--json", env=env).stdout)
+    assert rows[0]["fidelity"] is None
     bad = _cli("list", "--min-fidelity", "1.5", check=False)
     assert bad.returncode == 2 and "from -1 to 1" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

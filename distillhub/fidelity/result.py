@@ -62,11 +62,14 @@ class FidelityResult:
         c = self.ceiling()
         return math.isfinite(c) and c >= self.settings.min_ceiling
 
-    def best_proxy(self, target: str = "return") -> tuple[str, float]:
+    def best_proxy(self, target: str = "return", *, baselines: bool = True) -> tuple[str, float]:
         """The proxy (its key) with the highest Spearman rho on ``target``, and that rho (the noise ceiling is no
-        proxy); ``("", nan)`` if no rho is defined."""
+        proxy; ``baselines=False`` leaves out the parameter count, FLOPs, synflow and the random dataset, so that
+        only the dataset's own proxies compete); ``("", nan)`` if no rho is defined."""
         m = self.metrics
         rows = m[(m["metric"] == "spearman") & (m["target"] == target) & ~m["key"].isin(NOT_PROXIES)]
+        if not baselines:
+            rows = rows[~rows["key"].isin(BASELINES)]
         rows = rows[np.isfinite(rows["value"].to_numpy(dtype=np.float64))]
         if not len(rows):
             return "", float("nan")
@@ -277,6 +280,10 @@ def finite_values(v: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(v), v, -np.inf)
 
 
+BASELINES = ("n_params", "flops", "synflow", "random_data")
+"""The study's baselines: what a proxy of the dataset must beat, never its best proxy on a card."""
+
+
 def fidelity_card_block(result: FidelityResult, *, study: str | None = None) -> dict[str, Any]:
     """The ``fidelity`` block of a dataset card from a study of it: which study, its ground truth (protocol, task,
     budget, seeds, spread, share above random, noise ceiling and whether it is worth ranking against), the
@@ -296,7 +303,9 @@ def fidelity_card_block(result: FidelityResult, *, study: str | None = None) -> 
     rho = result._row("one_step")
     t = result.truth_summary().set_index("target")
     ret = t.loc[TARGETS["return"]]
-    best, best_rho = result.best_proxy()
+    # the best of the dataset's own proxies, on the return, or on the curve area where only that is worth ranking
+    target = "return" if result.trusted() or not result.ceiling("auc") >= s.min_ceiling else "auc"
+    best, best_rho = result.best_proxy(target, baselines=False)
     block: dict[str, Any] = {
         "study": study or f"{result.dataset} on `{result.space.name}`, {s.n_archs} architectures",
         "space": result.space.name,
@@ -319,7 +328,9 @@ def fidelity_card_block(result: FidelityResult, *, study: str | None = None) -> 
         "top_k": {"spearman_top5": metric("spearman_top5"), "spearman_top10": metric("spearman_top10"),
                   "spearman_top20": metric("spearman_top20"), "top1_pct_of_best": metric("top1_pct_of_best")},
         "best_proxy": {"name": result.label(best) if best else None, "key": best or None, "spearman": num(best_rho),
-                       "partial_spearman": metric("partial_spearman", best) if best else None},
+                       "partial_spearman": (None if not best or result._row(best, "partial_spearman", target) is None
+                                            else num(result._row(best, "partial_spearman", target).value)),
+                       "target": TARGETS[target]},
     }
     return block
 
@@ -364,7 +375,8 @@ def format_card_block(block: Any) -> str:
                      f"noise ceiling {num(gt.get('noise_ceiling_auc'))}")
     best = block.get("best_proxy")
     if isinstance(best, dict) and best.get("name"):
-        lines.append(f"  best proxy: {best['name']} (rho {num(best.get('spearman'))}, partial | params "
+        against = f" against the {best['target']}" if isinstance(best.get("target"), str) else ""
+        lines.append(f"  best proxy{against}: {best['name']} (rho {num(best.get('spearman'))}, partial | params "
                      f"{num(best.get('partial_spearman'))})")
     return "\n".join(lines)
 

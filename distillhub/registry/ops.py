@@ -70,13 +70,24 @@ def cached_path(entry: IndexEntry, revision: str | None = None) -> Path | None:
 
 def fidelity_spearman(meta: dict[str, Any]) -> float | None:
     """The one-step score's Spearman rho against RL training from a card's ``fidelity`` block (a fidelity study of
-    the dataset, :func:`distillhub.fidelity.fidelity_card_block`); None for a card without one or without a value."""
+    the dataset, :func:`distillhub.fidelity.fidelity_card_block`): against the return at the budget, or, where the
+    study found that too noisy to rank and the learning-curve area worth it, against the area; None for a card
+    without one or without a value worth ranking by."""
     block = meta.get("fidelity")
-    rho = block.get("spearman") if isinstance(block, dict) else None
-    value = rho.get("value") if isinstance(rho, dict) else None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+    if not isinstance(block, dict):
         return None
-    return float(value)
+    found = block.get("ground_truth")
+    gt: dict[str, Any] = found if isinstance(found, dict) else {}
+
+    def number(v: Any) -> float | None:
+        return None if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) else float(v)
+
+    if gt.get("trusted") is False:  # the return at the budget is noise: the curve area's rho, where that ranks
+        ceiling, least = number(gt.get("noise_ceiling_auc")), number(gt.get("min_ceiling"))
+        worth = ceiling is not None and ceiling >= (least if least is not None else 0.8)
+        return number(block.get("spearman_auc")) if worth else None
+    rho = block.get("spearman")
+    return number(rho.get("value")) if isinstance(rho, dict) else None
 
 
 def list_datasets(*, task: str | None = None, k: int | None = None, namespace: str | None = None,
