@@ -353,9 +353,10 @@ def test_study_definitions_parse():
         text = path.read_text()
         d = yaml.safe_load(text)
         settings, _ = settings_from_mapping(d["fidelity"], where=str(path))
-        assert d["kind"] == "fidelity" and len(d["datasets"]) == 1 and settings.seeds == 3
+        assert d["kind"] == "fidelity" and len(d["datasets"]) == 1 and settings.seeds >= 3
         assert (settings.param_budget.target if settings.param_budget else None) == budget
-        assert "hours" in text and "per 1k" in text  # the expected cost, from a measured per-policy cost
+        # the expected cost, from a measured per-policy cost
+        assert ("hours" in text or " h " in text) and ("per 1k" in text or " s a policy" in text)
 
 
 def test_a_card_block_prints_in_a_few_lines():

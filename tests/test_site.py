@@ -12,6 +12,7 @@ from urllib.parse import unquote, urlsplit
 
 import pytest
 
+from distillhub.card import parse_card, render_card
 from distillhub.registry import bundled_path
 from distillhub.registry.index import load_index
 from distillhub.site import MARKER, build_site
@@ -174,8 +175,9 @@ def test_a_card_without_optional_parts_still_renders_saying_what_is_missing(site
 def test_fidelity_block_of_a_card_is_shown(tmp_path):
     cards = _index_copy(tmp_path)
     card = cards / "distillhub/cartpole-2d-k3.md"
-    card.write_text(card.read_text().replace("sha256: 0279", "fidelity:\n  spearman_one_step: 0.42\n  n_archs: 7\n"
-                                             "sha256: 0279", 1))
+    parsed = parse_card(card.read_text())  # a hand-written block in place of the one the card carries
+    parsed.meta["fidelity"] = {"spearman_one_step": 0.42, "n_archs": 7}
+    card.write_text(render_card(parsed))
     report = build_site(tmp_path / "site", index=cards, results=tmp_path / "no-results")
     assert report.broken == 0
     text = parse(tmp_path / "site/datasets/distillhub/cartpole-2d-k3.html").text

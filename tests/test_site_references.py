@@ -127,7 +127,8 @@ def test_list_shows_the_normalised_score(capsys):
 
     assert main(["list", "--task", "hopper"]) == 0
     header, *rows = capsys.readouterr().out.splitlines()
-    assert header.split()[-1] == "normalised" and rows[0].split()[-1] == "104.1"
+    # the fidelity column last, blank for a card without a study
+    assert header.split()[-2:] == ["normalised", "fidelity"] and rows[0].split()[-1] == "104.1"
     assert main(["list", "--json", "--task", "hopper"]) == 0
     data = json.loads(capsys.readouterr().out)
     ours = next(d for d in data if d["name"] == "distillhub/hopper-k64")
