@@ -16,7 +16,7 @@ import yaml
 
 from distillhub.errors import InvalidDatasetError
 
-__all__ = ["CARD_FORMAT", "CITATION", "Card", "card_summary", "parse_card", "read_card_text", "render_card", "validate_card"]
+__all__ = ["CARD_FORMAT", "CITATION", "Card", "card_summary", "format_fidelity_block", "parse_card", "read_card_text", "render_card", "validate_card"]
 
 CARD_FORMAT = 1
 
@@ -264,4 +264,50 @@ def card_summary(meta: dict[str, Any], body: str = "", *, cached_path: str | Non
         "",
         body.rstrip(),
     ]
+    return "\n".join(lines)
+
+
+def format_fidelity_block(block: Any) -> str:
+    """A card's ``fidelity`` block (:func:`distillhub.fidelity.fidelity_card_block`'s shape) as the few lines ``distillhub show`` prints;
+    a hand-written block with fields missing or of other types prints what it has."""
+    if not isinstance(block, dict):
+        return f"fidelity: {block!r}"
+
+    def get(d: Any, *path: str) -> Any:
+        for key in path:
+            d = d.get(key) if isinstance(d, dict) else None
+        return d
+
+    def num(v: Any, digits: int = 2) -> str:
+        return f"{v:.{digits}f}" if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else "—"
+
+    found = block.get("ground_truth")
+    gt: dict[str, Any] = found if isinstance(found, dict) else {}
+    rho, ci = get(block, "spearman", "value"), get(block, "spearman", "ci")
+    interval = f" [{num(ci[0])}, {num(ci[1])}]" if isinstance(ci, list) and len(ci) == 2 else ""
+    head = f"fidelity ({block.get('study', 'a study')}): "
+    trusted = gt.get("trusted")
+    if trusted is False:
+        head += (f"ground truth too noisy to rank (noise ceiling {num(gt.get('noise_ceiling'))} < "
+                 f"{num(gt.get('min_ceiling'), 1)}): no rho of it is a result")
+    else:
+        head += (f"one-step Spearman rho {num(rho)}{interval}, partial | params {num(block.get('partial_spearman'))}, "
+                 f"top-1 {num(get(block, 'top_k', 'top1_pct_of_best'), 0)}% of best")
+    lines = [head]
+    if gt:
+        steps, share = gt.get("ppo_steps"), gt.get("share_above_random")
+        budget = f"{steps:,} steps" if isinstance(steps, int) and not isinstance(steps, bool) else "? steps"
+        pct = num(100 * share, 0) if isinstance(share, (int, float)) and not isinstance(share, bool) else "—"
+        lines.append(f"  ground truth: PPO {budget} x {gt.get('seeds', '?')} seeds on {gt.get('task', '?')} "
+                     f"({gt.get('protocol', '?')}), returns {num(get(gt, 'return', 'min'), 0)} to "
+                     f"{num(get(gt, 'return', 'max'), 0)} (median {num(get(gt, 'return', 'median'), 0)}), {pct}% above "
+                     f"the random agent ({num(gt.get('random_agent'), 1)}), noise ceiling {num(gt.get('noise_ceiling'))}")
+    if gt.get("noise_ceiling_auc") is not None or block.get("spearman_auc") is not None:
+        lines.append(f"  learning-curve area (how fast PPO learns): one-step rho {num(block.get('spearman_auc'))}, "
+                     f"noise ceiling {num(gt.get('noise_ceiling_auc'))}")
+    best = block.get("best_proxy")
+    if isinstance(best, dict) and best.get("name"):
+        against = f" against the {best['target']}" if isinstance(best.get("target"), str) else ""
+        lines.append(f"  best proxy{against}: {best['name']} (rho {num(best.get('spearman'))}, partial | params "
+                     f"{num(best.get('partial_spearman'))})")
     return "\n".join(lines)

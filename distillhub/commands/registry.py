@@ -139,7 +139,7 @@ def run_show(args: argparse.Namespace) -> int:
         path, (w, h), ds = _write_dataset_plot(args.name, args.output)
         print(f"wrote {path} ({w} x {h} px): {ds.name}, sha256 {ds.card.meta.get('sha256', '')[:16]}…")
         return 0
-    from distillhub.card import card_summary
+    from distillhub.card import card_summary, format_fidelity_block
     from distillhub.registry.ops import show
 
     info = show(args.name)
@@ -150,9 +150,7 @@ def run_show(args: argparse.Namespace) -> int:
     else:
         print(card_summary(info["meta"], info["body"], cached_path=info["cached_path"]))
         if isinstance(info["meta"].get("fidelity"), dict):  # how far to trust the one-step score for NAS
-            from distillhub.fidelity.study import format_card_block
-
-            print(format_card_block(info["meta"]["fidelity"]))
+            print(format_fidelity_block(info["meta"]["fidelity"]))
     return 0
 
 
