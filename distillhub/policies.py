@@ -259,8 +259,10 @@ class NatureCNN(nn.Module):
                 m.bias.zero_()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        from distillhub.learners.cnn import training_layout
+
         for conv in self.convs:
-            x = F.relu(conv(x))
+            x = F.relu(conv(training_layout(x)))
         return self.head(F.relu(self.fc(x.flatten(1))))
 
 

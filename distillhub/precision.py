@@ -9,7 +9,7 @@ import torch
 
 from distillhub.errors import DistillhubError
 
-__all__ = ["PRECISIONS", "autocast", "fast_bfloat16", "resolve_precision"]
+__all__ = ["PRECISIONS", "autocast", "fast_bfloat16", "frames_for", "resolve_precision"]
 
 PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
@@ -45,3 +45,11 @@ def resolve_precision(precision: str, device: str | torch.device = "cpu") -> str
     if precision != "auto":
         return precision
     return "bfloat16" if fast_bfloat16(device) else "float32"
+
+
+def frames_for(obs: torch.Tensor, precision: str) -> torch.Tensor:
+    """Image observations ``[B, C, H, W]`` cast once to ``precision``'s compute dtype, so that networks reading
+    the same minibatch (a policy and its critic) do not each cast it inside autocast: the same values, one
+    copy instead of two. Vector observations are returned as they are (their first op need not be autocast)."""
+    dtype = PRECISIONS.get(precision, torch.float32)
+    return obs.to(dtype) if obs.dim() == 4 and obs.is_floating_point() and dtype != torch.float32 else obs

@@ -350,3 +350,51 @@ def test_init_from_a_ppo_run_that_cannot_give_the_encoder_is_refused_in_one_line
             "not a run": "not a `distillhub rl` run"}[case]
     assert proc.returncode == 2 and want in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert "A.L.E" not in proc.stdout + proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+
+def test_float32_training_convolutions_run_channels_last_with_the_same_values_and_gradients():
+    """Under autograd on the CPU in float32 the Nature CNN's convolutions get channels-last frames
+    (issue 35); without autograd (rollouts, evaluation) and under bfloat16 autocast the frames keep
+    their layout. The logits and gradients are the default layout's up to float32 rounding."""
+    from distillhub.learners import cnn
+    from distillhub.learners.spec import LearnerSpec
+
+    frames = torch.rand(6, 4, 84, 84, generator=torch.Generator().manual_seed(0))
+    assert cnn.training_layout(frames).is_contiguous(memory_format=torch.channels_last)
+    assert not frames.is_contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        assert cnn.training_layout(frames) is frames
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert cnn.training_layout(frames) is frames
+    batch = cnn.CNNBatch.init([LearnerSpec.parse("nature_cnn(act=relu)")] * 2, 6, torch.Generator().manual_seed(1))
+
+    def logits_and_grads(channels_last: bool):
+        cnn.CHANNELS_LAST = channels_last
+        try:
+            params = tuple(p.clone().requires_grad_(True) for p in batch.params)
+            out = cnn.cnn_learner_forward(params, frames, 0, shared=True)
+            grads = torch.autograd.grad(out.pow(2).sum(), params)
+        finally:
+            cnn.CHANNELS_LAST = True
+        return out.detach(), grads
+
+    (ref, ref_g), (out, g) = logits_and_grads(False), logits_and_grads(True)
+    assert ref.shape == (2, 6, 6) and torch.allclose(out, ref, rtol=1e-5, atol=1e-6)
+    for a, b in zip(g, ref_g, strict=True):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-5 * float(b.abs().max()))
+
+def test_frames_cast_once_give_autocasts_own_bits():
+    """A minibatch of frames cast once to bfloat16 (for a policy and its critic) gives the bits autocast's own
+    cast gives; vector observations and float32 runs are left as they are."""
+    from distillhub.policies import NatureCNN
+    from distillhub.precision import autocast, frames_for
+
+    frames = torch.rand(5, 4, 84, 84, generator=torch.Generator().manual_seed(0))
+    net = NatureCNN(3, torch.Generator().manual_seed(1))
+    cast = frames_for(frames, "bfloat16")
+    assert cast.dtype == torch.bfloat16
+    with autocast("bfloat16"):
+        assert torch.equal(net(cast), net(frames))
+    vectors = torch.rand(5, 11)
+    assert frames_for(vectors, "bfloat16") is vectors and frames_for(frames, "float32") is frames

@@ -54,7 +54,7 @@ from distillhub.policies import (
     make_critic,
     policy_for,
 )
-from distillhub.precision import autocast, resolve_precision
+from distillhub.precision import autocast, frames_for, resolve_precision
 from distillhub.tasks import Task
 
 __all__ = ["FINAL_SEED", "SELECTION_SEED", "PPMORun", "task_of"]
@@ -355,10 +355,10 @@ class PPMORun:
         """One minibatch: the meta-gradient of the clipped loss into the dataset, then the separate
         critic's value loss the ordinary way."""
         s, data, learner = self.s, self.data, self.learner
+        obs = frames_for(flat.obs[mb], s.precision)  # gathered (and frames cast) once for the learner and the critic
         with clock("t_meta_forward"), amp:
             theta = learner.train(theta0, data, spec)
-            logp, entropy = learner.policy.log_prob_entropy(learner.forward(theta, flat.obs[mb], spec, data),
-                                                            flat.actions[mb])
+            logp, entropy = learner.policy.log_prob_entropy(learner.forward(theta, obs, spec, data), flat.actions[mb])
             loss, st = clipped_surrogate(logp.float(), flat.logprobs[mb], flat.advantages[mb], entropy.float(),
                                          clip=s.clip, ent_coef=s.ent_coef)
         with clock("t_meta_backward"):
@@ -370,7 +370,7 @@ class PPMORun:
                 data.inner_lr.clamp_(min=s.inner_lr_min)
         with clock("t_critic"):
             with amp:
-                v = self.critic(flat.obs[mb]).squeeze(-1).float()
+                v = self.critic(obs).squeeze(-1).float()
             v_loss = 0.5 * (v - flat.returns[mb]).pow(2).mean()
             self.opt_critic.zero_grad(set_to_none=True)
             (s.vf_coef * v_loss).backward()

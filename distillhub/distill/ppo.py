@@ -30,7 +30,7 @@ from distillhub.evaluate.stats import summarize
 from distillhub.learners.spec import LearnerSpec
 from distillhub.limits import check_device
 from distillhub.policies import make_critic, policy_for
-from distillhub.precision import autocast, resolve_precision
+from distillhub.precision import autocast, frames_for, resolve_precision
 
 __all__ = ["PPORun"]
 
@@ -102,9 +102,10 @@ class PPORun:
         params = [*self.params, *self.critic.parameters()]
 
         def update(mb: torch.Tensor) -> dict[str, torch.Tensor]:
+            obs = frames_for(flat.obs[mb], s.precision)  # gathered (and frames cast) once for the policy and the critic
             with amp:
-                logp, entropy = self.family.policy.log_prob_entropy(self.policy(flat.obs[mb]), flat.actions[mb])
-                value = self.critic(flat.obs[mb]).squeeze(-1).float()
+                logp, entropy = self.family.policy.log_prob_entropy(self.policy(obs), flat.actions[mb])
+                value = self.critic(obs).squeeze(-1).float()
             loss, st = clipped_surrogate(logp.float(), flat.logprobs[mb], flat.advantages[mb], entropy.float(),
                                          clip=s.clip, ent_coef=s.ent_coef)
             v_loss = 0.5 * (value - flat.returns[mb]).pow(2).mean()

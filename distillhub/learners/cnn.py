@@ -19,10 +19,23 @@ import torch.nn.functional as F
 from distillhub.learners.spec import LearnerSpec
 from distillhub.learners.stack import activation, init_bias, init_layer
 
-__all__ = ["N_LAYERS", "CNNBatch", "cnn_learner_forward", "encoder_forward", "encoder_keys"]
+__all__ = ["N_LAYERS", "CNNBatch", "cnn_learner_forward", "encoder_forward", "encoder_keys", "training_layout"]
 
 N_LAYERS = 5
 CONVS = [(4, 32, 8, 4), (32, 64, 4, 2), (64, 64, 3, 1)]  # in, out, kernel, stride
+CHANNELS_LAST = True  # benchmarks/bench_atari_train.py turns it off for its "float32 (row-major)" rows
+
+
+def training_layout(x: torch.Tensor) -> torch.Tensor:
+    """Frames or feature maps ``[B, C, H, W]`` for a float32 convolution that autograd differentiates on
+    the CPU, in channels-last layout: oneDNN's float32 forward and backward kernels of the Nature CNN run
+    1.4-1.8x faster on 256-frame minibatches in it (``benchmarks/bench_atari_train.py --ceiling``). The
+    values are the same convolution's, summed in another order. bfloat16 autocast gains nothing from it,
+    and inference (rollouts, evaluation) and other devices keep the default layout."""
+    if (CHANNELS_LAST and x.dim() == 4 and x.dtype == torch.float32 and x.device.type == "cpu"
+            and torch.is_grad_enabled() and not torch.is_autocast_enabled("cpu")):
+        return x.contiguous(memory_format=torch.channels_last)
+    return x
 
 
 def encoder_keys(level: int) -> list[str]:
@@ -38,7 +51,8 @@ def encoder_forward(enc: Mapping[str, torch.Tensor], x: torch.Tensor, level: int
     h = x
     for i in range(level):
         if i < 3:
-            h = F.relu(F.conv2d(h, enc[f"encoder.conv{i}.weight"], enc[f"encoder.conv{i}.bias"], stride=CONVS[i][3]))
+            h = F.relu(F.conv2d(training_layout(h), enc[f"encoder.conv{i}.weight"], enc[f"encoder.conv{i}.bias"],
+                                stride=CONVS[i][3]))
         else:
             if h.dim() == 4:
                 h = h.flatten(1)
@@ -55,7 +69,8 @@ def cnn_learner_forward(params: tuple[torch.Tensor, ...], h: torch.Tensor, level
 
 
 def _conv(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int, groups: int) -> torch.Tensor:
-    return F.conv2d(x, w.reshape(-1, *w.shape[2:]), b.reshape(-1), stride=CONVS[layer][3], groups=groups)
+    return F.conv2d(training_layout(x), w.reshape(-1, *w.shape[2:]), b.reshape(-1), stride=CONVS[layer][3],
+                    groups=groups)
 
 
 def _matmul(h: torch.Tensor, w: torch.Tensor, b: torch.Tensor, layer: int) -> torch.Tensor:
