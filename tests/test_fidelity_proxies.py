@@ -306,7 +306,10 @@ def test_a_study_is_bit_for_bit_deterministic_and_says_how_far_to_trust_it(tmp_p
     # both targets, every proxy, every metric
     assert set(a.metrics["target"]) == set(TARGETS) and set(a.metrics["metric"]) == set(METRICS)
     assert {"one_step", "lr_calibrated", "small_step", "k_step", "long_horizon", "combo_rank", "combo_binned",
-            "random_data", "n_params", "flops", "synflow", "noise_ceiling"} == set(a.metrics["key"])
+            "combo_zero", "random_data", "n_params", "flops", "synflow", "noise_ceiling"} == set(a.metrics["key"])
+    # the cheap combination: each architecture's mean rank by the small-step proxy and by synflow (NaN last)
+    ranks = [stats.rankdata(np.where(np.isfinite(v), v, -np.inf)) for v in (a.archs["small_step"], a.archs["synflow"])]
+    assert a.archs["combo_zero"].tolist() == ((ranks[0] + ranks[1]) / 2).tolist()
     # the small-step proxy is the evaluator's one-step cell at the dataset's inner lr x 1/64
     specs = [LearnerSpec.parse(x) for x in a.archs["spec"]]
     small = one_step_scores(with_inner_lr(load_dataset("cartpole-2d-k3"), 1 / 64), specs, n_learners=1, n_episodes=2)

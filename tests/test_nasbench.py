@@ -4,6 +4,8 @@ one tiny study built and replayed end to end."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -209,6 +211,16 @@ def test_outputs(tmp_path):
     assert "seconds not recorded" in reach.loc["screen", "proxy_compute"] and reach.loc["random", "proxy_compute"] == "none"
     one = replay(synthetic(), ["screen"], replays=1).reach().iloc[0]  # the study recorded one_step's 6 s
     assert one.proxy_seconds == 6.0 and "about 3 PPO runs' seconds" in one.proxy_compute
+
+
+def test_a_combination_costs_the_scores_it_combines():
+    """The small-step proxy costs its own cells; its combination with synflow both; parameter counts nothing."""
+    from distillhub.fidelity.nasbench.table import proxy_cost
+
+    bench = dataclasses.replace(synthetic(), study_seconds={"one_step": 6.0, "small_step": 5.0, "synflow": 0.5})
+    assert proxy_cost(bench, "small_step") == 5.0 and proxy_cost(bench, "combo_zero") == 5.5
+    assert proxy_cost(bench, "combo_rank") == 6.0 and proxy_cost(bench, "n_params") == 0.0
+    assert proxy_cost(bench, "lr_calibrated") is None  # its own cells were not timed here
 
 
 # ------------------------------------------------------------------ the command line

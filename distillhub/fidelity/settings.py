@@ -25,6 +25,7 @@ PROXIES = {
     "long_horizon": "one-step, longer episodes",
     "combo_rank": "combination: mean rank of one-step and params",
     "combo_binned": "combination: size bin, then one-step",
+    "combo_zero": "combination: mean rank of small-step and synflow",
     "random_data": "one-step, random dataset",
     "n_params": "parameter count",
     "flops": "FLOPs",

@@ -184,6 +184,8 @@ def run_fidelity(dataset: Dataset | str | os.PathLike, settings: FidelitySetting
         "gt_mean": per_seed.mean(axis=1).to_numpy(), "gt_std": per_seed.std(axis=1, ddof=0).to_numpy(),
         "gt_auc_mean": per_seed_auc.mean(axis=1).to_numpy(), "gt_auc_std": per_seed_auc.std(axis=1, ddof=0).to_numpy(),
     })
+    if "small_step" in extra:  # two cheap scores that err differently (the matched study: 0.43 and 0.29 alone)
+        archs.insert(archs.columns.get_loc("combo_binned") + 1, "combo_zero", rank_average(extra["small_step"], syn))
     for seed in per_seed.columns:
         archs[f"gt_seed{seed}"] = per_seed[seed].to_numpy()
     for seed in per_seed_auc.columns:

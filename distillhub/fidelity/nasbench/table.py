@@ -62,10 +62,12 @@ _ARRAYS = ("scores", "curves", "env_steps", "seconds", "n_params", "seeds")
 _PROXY_PREFIX = "proxy."
 
 # a proxy -> the study's timings (FidelityResult.seconds keys) that make up its cost: the calibration reuses the
-# one-step scores (its grid holds 1), and the two combinations are the one-step score re-ranked
+# one-step scores (its grid holds 1), two combinations are the one-step score re-ranked, the third re-ranks the
+# small-step proxy and synflow
 _PROXY_COST = {"one_step": ("one_step",), "lr_calibrated": ("one_step", "lr_calibrated"), "k_step": ("k_step",),
-               "long_horizon": ("long_horizon",), "random_data": ("random_data",), "synflow": ("synflow",),
-               "combo_rank": ("one_step",), "combo_binned": ("one_step",), "n_params": (), "flops": ()}
+               "small_step": ("small_step",), "long_horizon": ("long_horizon",), "random_data": ("random_data",),
+               "synflow": ("synflow",), "combo_rank": ("one_step",), "combo_binned": ("one_step",),
+               "combo_zero": ("small_step", "synflow"), "n_params": (), "flops": ()}
 
 
 def _bad(where: str, message: str, field_name: str | None = None) -> InvalidDatasetError:
