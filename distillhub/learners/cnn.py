@@ -23,7 +23,7 @@ __all__ = ["N_LAYERS", "CNNBatch", "cnn_learner_forward", "encoder_forward", "en
 
 N_LAYERS = 5
 CONVS = [(4, 32, 8, 4), (32, 64, 4, 2), (64, 64, 3, 1)]  # in, out, kernel, stride
-CHANNELS_LAST = True  # benchmarks/bench_atari_train.py turns it off for its "float32 (row-major)" rows
+CHANNELS_LAST = True  # benchmarks/bench_atari_train.py turns it off for its "float32-nchw" rows
 
 
 def training_layout(x: torch.Tensor) -> torch.Tensor:
