@@ -25,6 +25,8 @@ def main() -> None:
     ap.add_argument("run", type=Path, help="a PPMO run folder (run.json and checkpoint.pt)")
     ap.add_argument("out", type=Path, help="folder to write the dataset into")
     args = ap.parse_args()
+    if not (args.run / "run.json").is_file() or not (args.run / "checkpoint.pt").is_file():
+        ap.error(f"{args.run} is not a PPMO run folder (it needs run.json and checkpoint.pt)")
     settings = json.loads((args.run / "run.json").read_text())["settings"]
     known = {f.name for f in dataclasses.fields(PPMOSettings)}
     run = PPMORun(PPMOSettings(**{k: v for k, v in settings.items() if k in known}), args.run)
